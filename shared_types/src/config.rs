@@ -1,0 +1,356 @@
+//! The TOML configuration every stage reads. Every section and key is optional (defaults are the
+//! conventions of DESIGN.md); unknown keys are errors, and every error names the file, the line
+//! or the key, and the bad value, on one line.
+
+use core::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::limits::{MAX_CAMERA_PIXELS, MAX_GRID_CELLS, MIN_GRID_CELLS};
+use crate::messages::GridSpec;
+
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub run: RunConfig,
+    pub robot: RobotConfig,
+    pub camera: CameraConfig,
+    pub grid: GridConfig,
+    pub ipc: IpcConfig,
+    pub compute: ComputeConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Control period (s).
+    pub dt: f64,
+    /// Steps before a trial counts as a timeout.
+    pub max_steps: u32,
+    /// How long a lockstep stage waits for its input before it reports the upstream stage dead (ms).
+    pub stage_deadline_ms: u64,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self { dt: 0.1, max_steps: 500, stage_deadline_ms: 5_000 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// Disk radius (m).
+    pub radius: f64,
+    /// Speed limit |u| (m/s).
+    pub max_speed: f64,
+    /// Distance to the goal that counts as arrived (m).
+    pub goal_tolerance: f64,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self { radius: 0.2, max_speed: 0.4, goal_tolerance: 0.2 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    pub width: u32,
+    pub height: u32,
+    pub hfov_deg: f64,
+    pub vfov_deg: f64,
+    /// Height of the optical centre above the floor (m).
+    pub mount_height: f64,
+    pub range_min: f64,
+    pub range_max: f64,
+    /// Depth noise standard deviation: `noise_base + noise_per_m2 * range^2` (m).
+    pub noise_base: f64,
+    pub noise_per_m2: f64,
+    /// Probability that a pixel returns nothing.
+    pub dropout: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            width: crate::limits::DEFAULT_CAMERA_WIDTH,
+            height: crate::limits::DEFAULT_CAMERA_HEIGHT,
+            hfov_deg: 90.0,
+            vfov_deg: 60.0,
+            mount_height: 0.4,
+            range_min: 0.3,
+            range_max: 6.0,
+            noise_base: 0.005,
+            noise_per_m2: 0.0025,
+            dropout: 0.02,
+        }
+    }
+}
+
+impl CameraConfig {
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridConfig {
+    /// Cells per side of the square occupancy grid.
+    pub cells: u32,
+    /// The grid covers [-half_extent, half_extent]^2 in the world frame (m).
+    pub half_extent: f64,
+}
+
+impl Default for GridConfig {
+    fn default() -> Self {
+        Self { cells: crate::limits::DEFAULT_GRID_CELLS, half_extent: 5.0 }
+    }
+}
+
+impl GridConfig {
+    pub fn spec(&self) -> GridSpec {
+        GridSpec::square(self.cells, self.half_extent as f32)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcConfig {
+    /// Confidence of each ellipse: tau = chi^2_{2,rho}.
+    pub rho: f64,
+}
+
+impl Default for IpcConfig {
+    fn default() -> Self {
+        Self { rho: 0.95 }
+    }
+}
+
+/// Which compute device the kernels use; the `GMIPC_COMPUTE` environment variable overrides it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ComputePolicy {
+    /// A hardware GPU, else a software Vulkan adapter, else the CPU reference (with a warning).
+    #[default]
+    Auto,
+    /// A hardware GPU or an error.
+    Gpu,
+    /// A software Vulkan adapter (Mesa lavapipe) or an error.
+    Software,
+    /// The CPU reference implementations.
+    Cpu,
+}
+
+impl ComputePolicy {
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s.trim().to_ascii_lowercase().as_str() {
+            "auto" => Self::Auto,
+            "gpu" => Self::Gpu,
+            "software" => Self::Software,
+            "cpu" => Self::Cpu,
+            _ => return None,
+        })
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Gpu => "gpu",
+            Self::Software => "software",
+            Self::Cpu => "cpu",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ComputeConfig {
+    pub adapter: ComputePolicy,
+}
+
+/// A config that could not be read, parsed or validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub path: Option<PathBuf>,
+    /// 1-based line of the fault, when it comes from the TOML text.
+    pub line: Option<usize>,
+    /// Dotted key at fault, when validation found it.
+    pub key: Option<String>,
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.path {
+            Some(p) => write!(f, "config {}", p.display())?,
+            None => write!(f, "config")?,
+        }
+        if let Some(line) = self.line {
+            write!(f, ", line {line}")?;
+        }
+        if let Some(key) = &self.key {
+            write!(f, ", key {key}")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl Config {
+    /// Reads, parses and validates a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            path: Some(path.to_owned()),
+            line: None,
+            key: None,
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&text).map_err(|e| ConfigError { path: Some(path.to_owned()), ..e })
+    }
+
+    /// Parses and validates TOML text.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            ConfigError { path: None, line, key: None, message: one_line(e.message()) }
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot render config: {e}\n"))
+    }
+
+    /// Checks every value against its allowed range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let r = &self.run;
+        in_range("run.dt", r.dt, 1e-3, 1.0)?;
+        in_range_u("run.max_steps", r.max_steps as u64, 1, 1_000_000)?;
+        in_range_u("run.stage_deadline_ms", r.stage_deadline_ms, 1, 600_000)?;
+
+        let b = &self.robot;
+        in_range("robot.radius", b.radius, 0.0, 2.0)?;
+        in_range("robot.max_speed", b.max_speed, 1e-3, 10.0)?;
+        in_range("robot.goal_tolerance", b.goal_tolerance, 1e-3, 5.0)?;
+
+        let c = &self.camera;
+        in_range_u("camera.width", c.width as u64, 4, 4096)?;
+        in_range_u("camera.height", c.height as u64, 4, 4096)?;
+        if c.width as u64 * c.height as u64 > MAX_CAMERA_PIXELS as u64 {
+            return Err(bad_key(
+                "camera.width",
+                format!("{} x {} is more than {MAX_CAMERA_PIXELS} pixels", c.width, c.height),
+            ));
+        }
+        in_range("camera.hfov_deg", c.hfov_deg, 1.0, 170.0)?;
+        in_range("camera.vfov_deg", c.vfov_deg, 1.0, 170.0)?;
+        in_range("camera.mount_height", c.mount_height, 0.0, 5.0)?;
+        in_range("camera.range_min", c.range_min, 0.0, 100.0)?;
+        in_range("camera.range_max", c.range_max, 0.01, 100.0)?;
+        if c.range_min >= c.range_max {
+            return Err(bad_key(
+                "camera.range_min",
+                format!("= {} is not below camera.range_max = {}", c.range_min, c.range_max),
+            ));
+        }
+        in_range("camera.noise_base", c.noise_base, 0.0, 1.0)?;
+        in_range("camera.noise_per_m2", c.noise_per_m2, 0.0, 1.0)?;
+        in_range("camera.dropout", c.dropout, 0.0, 1.0)?;
+
+        let g = &self.grid;
+        in_range_u("grid.cells", g.cells as u64, MIN_GRID_CELLS as u64, MAX_GRID_CELLS as u64)?;
+        in_range("grid.half_extent", g.half_extent, 0.1, 1000.0)?;
+
+        if !(self.ipc.rho.is_finite() && self.ipc.rho > 0.0 && self.ipc.rho < 1.0) {
+            return Err(bad_key("ipc.rho", format!("= {} must be strictly between 0 and 1", self.ipc.rho)));
+        }
+        Ok(())
+    }
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+fn bad_key(key: &str, message: String) -> ConfigError {
+    ConfigError { path: None, line: None, key: Some(key.to_owned()), message }
+}
+
+fn in_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(bad_key(key, format!("= {v} is outside [{lo}, {hi}]")))
+    }
+}
+
+fn in_range_u(key: &str, v: u64, lo: u64, hi: u64) -> Result<(), ConfigError> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(bad_key(key, format!("= {v} is outside [{lo}, {hi}]")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_text_gives_the_defaults() {
+        let c = Config::parse("").unwrap();
+        assert_eq!(c, Config::default());
+        assert_eq!(c.camera.pixels(), 19_200);
+        assert_eq!(c.grid.spec().cell_size, 10.0 / 128.0);
+    }
+
+    #[test]
+    fn defaults_round_trip_through_toml() {
+        let c = Config::default();
+        assert_eq!(Config::parse(&c.to_toml()).unwrap(), c);
+    }
+
+    #[test]
+    fn syntax_errors_name_the_line() {
+        let e = Config::parse("[camera]\nwidth = 160\nheight = = 3\n").unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+        assert!(!e.to_string().contains('\n'), "one line: {e}");
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_errors() {
+        let e = Config::parse("[camera]\nwidht = 160\n").unwrap_err();
+        assert_eq!(e.line, Some(2));
+        assert!(e.message.contains("widht"), "{e}");
+        let e = Config::parse("[robot]\nradius = \"big\"\n").unwrap_err();
+        assert_eq!(e.line, Some(2));
+        let e = Config::parse("[nonsense]\n").unwrap_err();
+        assert!(e.message.contains("nonsense"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_key_and_value() {
+        let e = Config::parse("[camera]\nwidth = 0\n").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("camera.width"));
+        assert!(e.to_string().contains("= 0"), "{e}");
+        let e = Config::parse("[camera]\nrange_min = 7.0\n").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("camera.range_min"));
+        let e = Config::parse("[ipc]\nrho = 1.0\n").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("ipc.rho"));
+        let e = Config::parse("[robot]\nmax_speed = nan\n").unwrap_err();
+        assert_eq!(e.key.as_deref(), Some("robot.max_speed"));
+    }
+
+    #[test]
+    fn compute_policy_parses() {
+        assert_eq!(Config::parse("[compute]\nadapter = \"software\"\n").unwrap().compute.adapter, ComputePolicy::Software);
+        assert!(Config::parse("[compute]\nadapter = \"tpu\"\n").is_err());
+        assert_eq!(ComputePolicy::parse(" GPU "), Some(ComputePolicy::Gpu));
+    }
+}

@@ -1,0 +1,17 @@
+//! Everything that crosses a gmipc process boundary: the wire messages, the service names, the
+//! size limits and the TOML configuration shared by all stages.
+//!
+//! Every message is `#[repr(C)]`, `bytemuck::Pod` and iceoryx2 `ZeroCopySend`, so a stage reads
+//! it in place in shared memory. Receivers call [`Validate::validate`] before trusting a message.
+
+pub mod config;
+pub mod limits;
+pub mod messages;
+pub mod services;
+pub mod trace;
+pub mod validate;
+
+pub use config::{Config, ConfigError};
+pub use messages::*;
+pub use trace::{Stamp, Trace, monotonic_ns};
+pub use validate::{Validate, ValidationError};

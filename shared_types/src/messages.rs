@@ -1,0 +1,413 @@
+//! The wire messages of one control loop (DESIGN.md, "Data flow"). Slice payloads (point cloud,
+//! occupancy cells, truth points) travel as iceoryx2 slices with one of these headers as the
+//! user header; fixed messages (mixture, command) are plain payloads.
+
+use bytemuck::{Pod, Zeroable};
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::limits::K_MAX;
+use crate::trace::Trace;
+use crate::validate::{Validate, ValidationError, finite, max_len};
+
+/// One depth return in the camera frame (x right, y down, z forward, metres) and the pixel it
+/// came from (row * width + column).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::Point")]
+pub struct Point {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    pub pixel: u32,
+}
+
+impl Point {
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    }
+}
+
+/// A point in the world plane (metres).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::Point2")]
+pub struct Point2 {
+    pub x: f32,
+    pub y: f32,
+}
+
+/// The robot as the IPC and the planner need it: where it is, how it moves, where it goes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::RobotState")]
+pub struct RobotState {
+    pub position: [f32; 2],
+    pub velocity: [f32; 2],
+    pub goal: [f32; 2],
+    /// Direction of travel the camera faces (rad, world frame).
+    pub heading: f32,
+    pub radius: f32,
+}
+
+impl Validate for RobotState {
+    fn validate(&self) -> Result<(), ValidationError> {
+        finite("robot.position", &self.position)?;
+        finite("robot.velocity", &self.velocity)?;
+        finite("robot.goal", &self.goal)?;
+        finite("robot.heading", &[self.heading])?;
+        finite("robot.radius", &[self.radius])?;
+        if self.radius < 0.0 {
+            return Err(ValidationError::new("robot.radius", format!("is {}, must be >= 0", self.radius)));
+        }
+        Ok(())
+    }
+}
+
+/// Camera pose in the world: optical centre and yaw of the optical axis (rad).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::CameraPose")]
+pub struct CameraPose {
+    pub position: [f32; 3],
+    pub yaw: f32,
+}
+
+/// Pinhole intrinsics and the valid depth range.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::Intrinsics")]
+pub struct Intrinsics {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    pub range_min: f32,
+    pub range_max: f32,
+}
+
+/// User header of the point-cloud slice `[Point]`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::CloudHeader")]
+pub struct CloudHeader {
+    pub trace: Trace,
+    pub robot: RobotState,
+    pub camera: CameraPose,
+    pub intrinsics: Intrinsics,
+}
+
+impl Validate for CloudHeader {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.robot.validate()?;
+        finite("camera.position", &self.camera.position)?;
+        finite("camera.yaw", &[self.camera.yaw])?;
+        let k = &self.intrinsics;
+        finite("intrinsics", &[k.fx, k.fy, k.cx, k.cy, k.range_min, k.range_max])?;
+        if k.width == 0 || k.height == 0 {
+            return Err(ValidationError::new("intrinsics", format!("image is {} x {} pixels", k.width, k.height)));
+        }
+        Ok(())
+    }
+}
+
+impl CloudHeader {
+    /// The header, the length against the camera's pixel count, and every point finite.
+    pub fn validate_cloud(&self, points: &[Point]) -> Result<(), ValidationError> {
+        self.validate()?;
+        max_len("points", points.len(), (self.intrinsics.width * self.intrinsics.height) as usize)?;
+        match points.iter().position(|p| !p.is_finite()) {
+            None => Ok(()),
+            Some(i) => Err(ValidationError::new(format!("points[{i}]"), format!("is not finite: {:?}", points[i]))),
+        }
+    }
+}
+
+/// A world-frame grid: `cells_x * cells_y` cells of `cell_size` metres from `origin` (the corner
+/// with the smallest coordinates). Cell (i, j) covers [origin + i*size, origin + (i+1)*size).
+/// Cells are stored row-major with x fastest: index = j * cells_x + i.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::GridSpec")]
+pub struct GridSpec {
+    pub cells_x: u32,
+    pub cells_y: u32,
+    pub origin: [f32; 2],
+    pub cell_size: f32,
+    pub _reserved: u32,
+}
+
+impl GridSpec {
+    /// A square grid of `cells` per side over [-half_extent, half_extent]^2.
+    pub fn square(cells: u32, half_extent: f32) -> Self {
+        Self {
+            cells_x: cells,
+            cells_y: cells,
+            origin: [-half_extent, -half_extent],
+            cell_size: 2.0 * half_extent / cells as f32,
+            _reserved: 0,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.cells_x as usize * self.cells_y as usize
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl Validate for GridSpec {
+    fn validate(&self) -> Result<(), ValidationError> {
+        use crate::limits::{MAX_GRID_CELLS, MIN_GRID_CELLS};
+        for (name, n) in [("grid.cells_x", self.cells_x), ("grid.cells_y", self.cells_y)] {
+            if !(MIN_GRID_CELLS..=MAX_GRID_CELLS).contains(&n) {
+                return Err(ValidationError::new(name, format!("is {n}, must be {MIN_GRID_CELLS}..={MAX_GRID_CELLS}")));
+            }
+        }
+        finite("grid.origin", &self.origin)?;
+        if !(self.cell_size.is_finite() && self.cell_size > 0.0) {
+            return Err(ValidationError::new("grid.cell_size", format!("is {}, must be > 0", self.cell_size)));
+        }
+        Ok(())
+    }
+}
+
+/// User header of the occupancy slice `[u8]` (one byte per cell, 0 free, 1 occupied).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::OccupancyHeader")]
+pub struct OccupancyHeader {
+    pub trace: Trace,
+    pub robot: RobotState,
+    pub grid: GridSpec,
+    /// Obstacle boxes the perception stage detected for this map.
+    pub boxes: u32,
+    pub _reserved: u32,
+}
+
+impl OccupancyHeader {
+    pub fn validate_map(&self, cells: &[u8]) -> Result<(), ValidationError> {
+        self.robot.validate()?;
+        self.grid.validate()?;
+        if cells.len() != self.grid.len() {
+            return Err(ValidationError::new(
+                "cells",
+                format!("has {} cells, the grid is {} x {}", cells.len(), self.grid.cells_x, self.grid.cells_y),
+            ));
+        }
+        match cells.iter().position(|&c| c > 1) {
+            None => Ok(()),
+            Some(i) => Err(ValidationError::new(format!("cells[{i}]"), format!("is {}, must be 0 or 1", cells[i]))),
+        }
+    }
+}
+
+/// One Gaussian component: mean, covariance (xx, xy, yy) and weight in (0, 1].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::Component")]
+pub struct Component {
+    pub mean: [f32; 2],
+    pub cov: [f32; 3],
+    pub weight: f32,
+}
+
+impl Component {
+    fn validate_at(&self, i: usize) -> Result<(), ValidationError> {
+        let f = |name: &str| format!("components[{i}].{name}");
+        finite(&f("mean"), &self.mean)?;
+        finite(&f("cov"), &self.cov)?;
+        finite(&f("weight"), &[self.weight])?;
+        let [xx, xy, yy] = self.cov;
+        if !(xx > 0.0 && yy > 0.0 && xx * yy - xy * xy > 0.0) {
+            return Err(ValidationError::new(f("cov"), format!("{:?} is not positive definite", self.cov)));
+        }
+        if !(self.weight > 0.0 && self.weight <= 1.0) {
+            return Err(ValidationError::new(f("weight"), format!("is {}, must be in (0, 1]", self.weight)));
+        }
+        Ok(())
+    }
+}
+
+/// The IPC's uncertainty set for one step: up to K_MAX components, the first `count` valid.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::Mixture")]
+pub struct Mixture {
+    pub trace: Trace,
+    pub robot: RobotState,
+    pub count: u32,
+    pub _reserved: u32,
+    pub components: [Component; K_MAX],
+}
+
+impl Mixture {
+    pub fn active(&self) -> &[Component] {
+        &self.components[..(self.count as usize).min(K_MAX)]
+    }
+}
+
+impl Validate for Mixture {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.robot.validate()?;
+        if self.count as usize > K_MAX {
+            return Err(ValidationError::new("count", format!("is {}, at most {K_MAX}", self.count)));
+        }
+        for (i, c) in self.active().iter().enumerate() {
+            c.validate_at(i)?;
+        }
+        Ok(())
+    }
+}
+
+/// How the planner arrived at a command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum PlanStatus {
+    /// The QP solved with every barrier slack inactive.
+    Solved = 0,
+    /// The QP solved, some barrier slack was active but under its bound.
+    Relaxed = 1,
+    /// No usable solution: braking command.
+    Fallback = 2,
+    /// No fresh input (watchdog or rejected message): hold still.
+    Hold = 3,
+}
+
+impl PlanStatus {
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Some(match v {
+            0 => Self::Solved,
+            1 => Self::Relaxed,
+            2 => Self::Fallback,
+            3 => Self::Hold,
+            _ => return None,
+        })
+    }
+}
+
+/// The planner's velocity command for step `trace.seq`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::Command")]
+pub struct Command {
+    pub trace: Trace,
+    pub velocity: [f32; 2],
+    pub gamma: f32,
+    /// A [`PlanStatus`] as u32.
+    pub status: u32,
+    pub active_components: u32,
+    pub qp_iterations: u32,
+    pub solve_ns: u64,
+}
+
+impl Validate for Command {
+    fn validate(&self) -> Result<(), ValidationError> {
+        finite("velocity", &self.velocity)?;
+        finite("gamma", &[self.gamma])?;
+        if PlanStatus::from_u32(self.status).is_none() {
+            return Err(ValidationError::new("status", format!("{} is not a plan status", self.status)));
+        }
+        Ok(())
+    }
+}
+
+/// User header of the ground-truth slice `[Point2]` (V_t: footprint samples of what the camera
+/// sees this step).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]
+#[type_name("gmipc::TruthHeader")]
+pub struct TruthHeader {
+    pub trace: Trace,
+    pub robot: RobotState,
+    pub collided: u32,
+    pub visible_obstacles: u32,
+    pub visible_footprint_area: f32,
+    pub _reserved: u32,
+}
+
+impl TruthHeader {
+    pub fn validate_truth(&self, points: &[Point2]) -> Result<(), ValidationError> {
+        self.robot.validate()?;
+        max_len("points", points.len(), crate::limits::MAX_TRUTH_POINTS)?;
+        finite("visible_footprint_area", &[self.visible_footprint_area])?;
+        match points.iter().position(|p| !(p.x.is_finite() && p.y.is_finite())) {
+            None => Ok(()),
+            Some(i) => Err(ValidationError::new(format!("points[{i}]"), "is not finite")),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mixture() -> Mixture {
+        let mut m = Mixture { count: 1, ..Default::default() };
+        m.components[0] = Component { mean: [1.0, 2.0], cov: [0.5, 0.1, 0.3], weight: 0.9 };
+        m
+    }
+
+    #[test]
+    fn wire_sizes_are_stable() {
+        // Other programs that speak these services rely on the layout.
+        assert_eq!(size_of::<Point>(), 16);
+        assert_eq!(size_of::<Trace>(), 80);
+        assert_eq!(size_of::<CloudHeader>(), 160);
+        assert_eq!(size_of::<OccupancyHeader>(), 144);
+        assert_eq!(size_of::<Mixture>(), 120 + 24 * K_MAX);
+        assert_eq!(size_of::<Command>(), 112);
+    }
+
+    #[test]
+    fn mixture_validation_names_the_bad_field() {
+        assert!(mixture().validate().is_ok());
+        let mut m = mixture();
+        m.components[0].mean[1] = f32::NAN;
+        assert_eq!(m.validate().unwrap_err().field, "components[0].mean[1]");
+        let mut m = mixture();
+        m.components[0].cov = [1.0, 2.0, 1.0];
+        assert!(m.validate().unwrap_err().reason.contains("positive definite"));
+        let mut m = mixture();
+        m.count = K_MAX as u32 + 1;
+        assert_eq!(m.validate().unwrap_err().field, "count");
+        // Components past `count` are not looked at.
+        let mut m = mixture();
+        m.components[3].weight = f32::INFINITY;
+        assert!(m.validate().is_ok());
+    }
+
+    #[test]
+    fn cloud_validation_checks_points_and_length() {
+        let h = CloudHeader {
+            intrinsics: Intrinsics { width: 2, height: 2, fx: 1.0, fy: 1.0, range_max: 6.0, ..Default::default() },
+            ..Default::default()
+        };
+        let p = Point { x: 1.0, y: 0.0, z: 2.0, pixel: 0 };
+        assert!(h.validate_cloud(&[p; 4]).is_ok());
+        assert_eq!(h.validate_cloud(&[p; 5]).unwrap_err().field, "points");
+        let bad = Point { z: f32::NEG_INFINITY, ..p };
+        assert_eq!(h.validate_cloud(&[p, bad]).unwrap_err().field, "points[1]");
+    }
+
+    #[test]
+    fn occupancy_validation_checks_shape_and_values() {
+        let h = OccupancyHeader { grid: GridSpec::square(8, 5.0), ..Default::default() };
+        assert!(h.validate_map(&[0u8; 64]).is_ok());
+        assert!(h.validate_map(&[0u8; 63]).unwrap_err().reason.contains("8 x 8"));
+        let mut cells = [0u8; 64];
+        cells[9] = 7;
+        assert_eq!(h.validate_map(&cells).unwrap_err().field, "cells[9]");
+    }
+
+    #[test]
+    fn command_validation_rejects_unknown_status_and_nan() {
+        let c = Command { status: PlanStatus::Solved as u32, ..Default::default() };
+        assert!(c.validate().is_ok());
+        assert!(Command { status: 9, ..c }.validate().is_err());
+        assert!(Command { velocity: [f32::NAN, 0.0], ..c }.validate().is_err());
+    }
+}
