@@ -1,0 +1,90 @@
+use std::rc::Rc;
+use std::time::Duration;
+
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use shared_types::services::{check_run_id, event_name, service_name};
+
+use crate::error::BusError;
+
+/// How many dead nodes a start cleaned up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Cleanup {
+    pub removed: u64,
+    pub failed: u64,
+}
+
+/// One stage's connection to the bus of one run.
+pub struct Bus {
+    pub(crate) node: Rc<Node<ipc::Service>>,
+    run_id: String,
+    cleanup: Cleanup,
+}
+
+impl Bus {
+    /// Creates the node `<run_id>/<stage>`, after removing the resources of dead nodes.
+    pub fn open(run_id: &str, stage: &str) -> Result<Self, BusError> {
+        check_run_id(run_id).map_err(|e| BusError::Setup { what: "bus".into(), detail: e })?;
+        set_log_level_from_env_or(LogLevel::Error);
+        let name = format!("{run_id}/{stage}");
+        let name = NodeName::new(&name).map_err(|e| BusError::setup(format!("node name {stage:?}"), e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<ipc::Service>()
+            .map_err(|e| BusError::setup(format!("node {stage}"), e))?;
+        // A process killed with SIGKILL leaves its ports registered in every service it used;
+        // with one publisher allowed per topic, its successor could not start until they go.
+        let state = node.blocking_cleanup_dead_nodes(Duration::from_millis(500));
+        let cleanup = Cleanup { removed: state.cleanups, failed: state.failed_cleanups };
+        Ok(Self { node: Rc::new(node), run_id: run_id.to_owned(), cleanup })
+    }
+
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    /// What the start cleaned up.
+    pub fn cleanup(&self) -> Cleanup {
+        self.cleanup
+    }
+
+    /// True once SIGINT or SIGTERM arrived.
+    pub fn termination_requested(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    /// Names of the nodes of `run_id` whose process died without cleaning up (and that no
+    /// start has cleaned up since).
+    pub fn dead_nodes(run_id: &str) -> Result<Vec<String>, BusError> {
+        let prefix = format!("{run_id}/");
+        let mut dead = Vec::new();
+        Node::<ipc::Service>::list(Config::global_config(), |state| {
+            if let NodeState::Dead(view) = state {
+                if let Some(details) = view.details() {
+                    let name = details.name().as_str().to_owned();
+                    if name.starts_with(&prefix) {
+                        dead.push(name);
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|e| BusError::setup("node list", e))?;
+        Ok(dead)
+    }
+
+    pub(crate) fn names(&self, topic: &str) -> Result<(ServiceName, ServiceName), BusError> {
+        let data = service_name(&self.run_id, topic);
+        let wake = event_name(&self.run_id, topic);
+        let data = ServiceName::new(&data).map_err(|e| BusError::setup(format!("service name {data}"), e))?;
+        let wake = ServiceName::new(&wake).map_err(|e| BusError::setup(format!("service name {wake}"), e))?;
+        Ok((data, wake))
+    }
+}
+
+/// Pub-sub limits shared by both ends of every channel (both must open the service alike).
+pub(crate) const MAX_PUBLISHERS: usize = 1;
+pub(crate) const MAX_SUBSCRIBERS: usize = 4;
+pub(crate) const BUFFER: usize = 4;
+pub(crate) const MAX_NODES: usize = 8;

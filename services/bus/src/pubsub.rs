@@ -1,0 +1,131 @@
+//! Channels of fixed-size messages (mixture, command).
+
+use core::fmt::Debug;
+use core::ops::Deref;
+use std::rc::Rc;
+use std::time::Duration;
+
+use bytemuck::Zeroable;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use shared_types::Validate;
+
+use crate::error::BusError;
+use crate::node::{BUFFER, Bus, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS};
+use crate::wake::{listener, notifier, wait_for};
+
+/// What both ends of a fixed-size channel need of a message type.
+pub trait Message: Debug + Copy + Zeroable + ZeroCopySend + Validate + 'static {}
+impl<T: Debug + Copy + Zeroable + ZeroCopySend + Validate + 'static> Message for T {}
+
+type PortFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+
+fn service<T: Message>(bus: &Bus, name: &ServiceName) -> Result<PortFactory<T>, BusError> {
+    bus.node
+        .service_builder(name)
+        .publish_subscribe::<T>()
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .subscriber_max_buffer_size(BUFFER)
+        .max_nodes(MAX_NODES)
+        .history_size(0)
+        .open_or_create()
+        .map_err(|e| BusError::setup(format!("service {name}"), e))
+}
+
+pub struct Publisher<T: Message> {
+    topic: String,
+    port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    wake: Notifier<ipc::Service>,
+}
+
+impl<T: Message> Publisher<T> {
+    pub fn new(bus: &Bus, topic: &str) -> Result<Self, BusError> {
+        let (data, wake) = bus.names(topic)?;
+        let port = service::<T>(bus, &data)?
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| BusError::setup(format!("publisher on {data}"), e))?;
+        Ok(Self { topic: topic.to_owned(), port, wake: notifier(bus, &wake)? })
+    }
+
+    /// Loans a zeroed sample, lets `fill` write it in place, sends it and wakes the receivers.
+    pub fn send_with(&self, fill: impl FnOnce(&mut T)) -> Result<(), BusError> {
+        let sample = self.port.loan_uninit().map_err(|e| BusError::transfer(&self.topic, e))?;
+        let mut sample = sample.write_payload(T::zeroed());
+        fill(sample.payload_mut());
+        sample.send().map_err(|e| BusError::transfer(&self.topic, e))?;
+        self.wake.notify().map_err(|e| BusError::transfer(&self.topic, e))?;
+        Ok(())
+    }
+
+    pub fn send(&self, value: &T) -> Result<(), BusError> {
+        self.send_with(|m| *m = *value)
+    }
+}
+
+/// A message read in place from shared memory; it goes back to the sender when dropped.
+pub struct Received<T: Message> {
+    sample: Sample<ipc::Service, T, ()>,
+}
+
+impl<T: Message> Deref for Received<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        self.sample.payload()
+    }
+}
+
+pub struct Subscriber<T: Message> {
+    topic: String,
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    wake: Listener<ipc::Service>,
+    node: Rc<Node<ipc::Service>>,
+    rejected: u64,
+}
+
+impl<T: Message> Subscriber<T> {
+    pub fn new(bus: &Bus, topic: &str) -> Result<Self, BusError> {
+        let (data, wake) = bus.names(topic)?;
+        let port = service::<T>(bus, &data)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| BusError::setup(format!("subscriber on {data}"), e))?;
+        Ok(Self { topic: topic.to_owned(), port, wake: listener(bus, &wake)?, node: bus.node.clone(), rejected: 0 })
+    }
+
+    /// The next message, if one is waiting. A message that fails validation is dropped and
+    /// reported as [`BusError::Rejected`].
+    pub fn try_recv(&mut self) -> Result<Option<Received<T>>, BusError> {
+        receive_checked(&self.port, &self.topic, &mut self.rejected)
+    }
+
+    /// Sleeps until a message arrives or `timeout` passes.
+    pub fn recv(&mut self, timeout: Duration) -> Result<Received<T>, BusError> {
+        let Self { topic, port, wake, node, rejected } = self;
+        wait_for(node, wake, topic, timeout, || receive_checked(port, topic, rejected))
+    }
+
+    /// Messages dropped by validation so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+fn receive_checked<T: Message>(
+    port: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    topic: &str,
+    rejected: &mut u64,
+) -> Result<Option<Received<T>>, BusError> {
+    let Some(sample) = port.receive().map_err(|e| BusError::transfer(topic, e))? else {
+        return Ok(None);
+    };
+    if let Err(error) = sample.payload().validate() {
+        *rejected += 1;
+        return Err(BusError::Rejected { topic: topic.to_owned(), error });
+    }
+    Ok(Some(Received { sample }))
+}

@@ -1,0 +1,182 @@
+//! Channels of a header plus a variable-length slice (point cloud, occupancy, truth), loaned
+//! from shared memory so the producer writes in place and the consumer reads in place.
+
+use core::fmt::Debug;
+use std::rc::Rc;
+use std::time::Duration;
+
+use bytemuck::Zeroable;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use shared_types::ValidationError;
+
+use crate::error::BusError;
+use crate::node::{BUFFER, Bus, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS};
+use crate::wake::{listener, notifier, wait_for};
+
+pub trait Header: Debug + Copy + Default + ZeroCopySend + 'static {}
+impl<T: Debug + Copy + Default + ZeroCopySend + 'static> Header for T {}
+pub trait Item: Debug + Copy + Zeroable + ZeroCopySend + 'static {}
+impl<T: Debug + Copy + Zeroable + ZeroCopySend + 'static> Item for T {}
+
+/// Checks a received header and slice; the default for each message lives in shared_types.
+pub type Validator<H, T> = fn(&H, &[T]) -> Result<(), ValidationError>;
+
+type PortFactory<H, T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [T], H>;
+
+fn service<H: Header, T: Item>(bus: &Bus, name: &ServiceName) -> Result<PortFactory<H, T>, BusError> {
+    bus.node
+        .service_builder(name)
+        .publish_subscribe::<[T]>()
+        .user_header::<H>()
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .subscriber_max_buffer_size(BUFFER)
+        .max_nodes(MAX_NODES)
+        .history_size(0)
+        .open_or_create()
+        .map_err(|e| BusError::setup(format!("service {name}"), e))
+}
+
+pub struct SlicePublisher<H: Header, T: Item> {
+    topic: String,
+    port: iceoryx2::port::publisher::Publisher<ipc::Service, [T], H>,
+    wake: Notifier<ipc::Service>,
+    max_len: usize,
+}
+
+impl<H: Header, T: Item> SlicePublisher<H, T> {
+    /// A publisher whose samples hold up to `max_len` items (memory is reserved once, here).
+    pub fn new(bus: &Bus, topic: &str, max_len: usize) -> Result<Self, BusError> {
+        let (data, wake) = bus.names(topic)?;
+        let port = service::<H, T>(bus, &data)?
+            .publisher_builder()
+            .initial_max_slice_len(max_len.max(1))
+            .allocation_strategy(AllocationStrategy::Static)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| BusError::setup(format!("publisher on {data}"), e))?;
+        Ok(Self { topic: topic.to_owned(), port, wake: notifier(bus, &wake)?, max_len })
+    }
+
+    pub fn max_len(&self) -> usize {
+        self.max_len
+    }
+
+    fn check_len(&self, len: usize) -> Result<(), BusError> {
+        if len > self.max_len {
+            return Err(BusError::Transfer {
+                topic: self.topic.clone(),
+                detail: format!("{len} items exceed the channel's limit of {}", self.max_len),
+            });
+        }
+        Ok(())
+    }
+
+    /// Sends `len` items, each written once straight into shared memory by `item(i)`.
+    pub fn send_from_fn(&self, len: usize, header: impl FnOnce(&mut H), item: impl FnMut(usize) -> T) -> Result<(), BusError> {
+        self.check_len(len)?;
+        let mut sample = self.port.loan_slice_uninit(len).map_err(|e| BusError::transfer(&self.topic, e))?;
+        header(sample.user_header_mut());
+        self.finish(sample.write_from_fn(item))
+    }
+
+    /// Sends a copy of `items`.
+    pub fn send_from_slice(&self, header: impl FnOnce(&mut H), items: &[T]) -> Result<(), BusError> {
+        self.check_len(items.len())?;
+        let mut sample = self.port.loan_slice_uninit(items.len()).map_err(|e| BusError::transfer(&self.topic, e))?;
+        header(sample.user_header_mut());
+        self.finish(sample.write_from_slice(items))
+    }
+
+    /// Sends `len` zeroed items after `fill` wrote header and items in place (for scattered
+    /// writes such as rasterizing into a grid).
+    pub fn send_zeroed(&self, len: usize, fill: impl FnOnce(&mut H, &mut [T])) -> Result<(), BusError> {
+        self.check_len(len)?;
+        let sample = self.port.loan_slice_uninit(len).map_err(|e| BusError::transfer(&self.topic, e))?;
+        let mut sample = sample.write_from_fn(|_| T::zeroed());
+        let mut header = *sample.user_header();
+        fill(&mut header, sample.payload_mut());
+        *sample.user_header_mut() = header;
+        self.finish(sample)
+    }
+
+    fn finish(&self, sample: iceoryx2::sample_mut::SampleMut<ipc::Service, [T], H>) -> Result<(), BusError> {
+        sample.send().map_err(|e| BusError::transfer(&self.topic, e))?;
+        self.wake.notify().map_err(|e| BusError::transfer(&self.topic, e))?;
+        Ok(())
+    }
+}
+
+/// A header and slice read in place from shared memory.
+pub struct ReceivedSlice<H: Header, T: Item> {
+    sample: Sample<ipc::Service, [T], H>,
+}
+
+impl<H: Header, T: Item> ReceivedSlice<H, T> {
+    pub fn header(&self) -> &H {
+        self.sample.user_header()
+    }
+
+    pub fn items(&self) -> &[T] {
+        self.sample.payload()
+    }
+}
+
+pub struct SliceSubscriber<H: Header, T: Item> {
+    topic: String,
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, [T], H>,
+    wake: Listener<ipc::Service>,
+    node: Rc<Node<ipc::Service>>,
+    validator: Validator<H, T>,
+    rejected: u64,
+}
+
+impl<H: Header, T: Item> SliceSubscriber<H, T> {
+    pub fn new(bus: &Bus, topic: &str, validator: Validator<H, T>) -> Result<Self, BusError> {
+        let (data, wake) = bus.names(topic)?;
+        let port = service::<H, T>(bus, &data)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| BusError::setup(format!("subscriber on {data}"), e))?;
+        Ok(Self {
+            topic: topic.to_owned(),
+            port,
+            wake: listener(bus, &wake)?,
+            node: bus.node.clone(),
+            validator,
+            rejected: 0,
+        })
+    }
+
+    pub fn try_recv(&mut self) -> Result<Option<ReceivedSlice<H, T>>, BusError> {
+        receive_checked(&self.port, &self.topic, self.validator, &mut self.rejected)
+    }
+
+    pub fn recv(&mut self, timeout: Duration) -> Result<ReceivedSlice<H, T>, BusError> {
+        let Self { topic, port, wake, node, validator, rejected } = self;
+        wait_for(node, wake, topic, timeout, || receive_checked(port, topic, *validator, rejected))
+    }
+
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+fn receive_checked<H: Header, T: Item>(
+    port: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [T], H>,
+    topic: &str,
+    validator: Validator<H, T>,
+    rejected: &mut u64,
+) -> Result<Option<ReceivedSlice<H, T>>, BusError> {
+    let Some(sample) = port.receive().map_err(|e| BusError::transfer(topic, e))? else {
+        return Ok(None);
+    };
+    if let Err(error) = validator(sample.user_header(), sample.payload()) {
+        *rejected += 1;
+        return Err(BusError::Rejected { topic: topic.to_owned(), error });
+    }
+    Ok(Some(ReceivedSlice { sample }))
+}
