@@ -291,11 +291,7 @@ fn in_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
 }
 
 fn in_range_u(key: &str, v: u64, lo: u64, hi: u64) -> Result<(), ConfigError> {
-    if (lo..=hi).contains(&v) {
-        Ok(())
-    } else {
-        Err(bad_key(key, format!("= {v} is outside [{lo}, {hi}]")))
-    }
+    if (lo..=hi).contains(&v) { Ok(()) } else { Err(bad_key(key, format!("= {v} is outside [{lo}, {hi}]"))) }
 }
 
 #[cfg(test)]
@@ -349,7 +345,10 @@ mod tests {
 
     #[test]
     fn compute_policy_parses() {
-        assert_eq!(Config::parse("[compute]\nadapter = \"software\"\n").unwrap().compute.adapter, ComputePolicy::Software);
+        assert_eq!(
+            Config::parse("[compute]\nadapter = \"software\"\n").unwrap().compute.adapter,
+            ComputePolicy::Software
+        );
         assert!(Config::parse("[compute]\nadapter = \"tpu\"\n").is_err());
         assert_eq!(ComputePolicy::parse(" GPU "), Some(ComputePolicy::Gpu));
     }

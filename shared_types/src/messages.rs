@@ -106,7 +106,10 @@ impl Validate for CloudHeader {
         let k = &self.intrinsics;
         finite("intrinsics", &[k.fx, k.fy, k.cx, k.cy, k.range_min, k.range_max])?;
         if k.width == 0 || k.height == 0 {
-            return Err(ValidationError::new("intrinsics", format!("image is {} x {} pixels", k.width, k.height)));
+            return Err(ValidationError::new(
+                "intrinsics",
+                format!("image is {} x {} pixels", k.width, k.height),
+            ));
         }
         Ok(())
     }
@@ -119,7 +122,9 @@ impl CloudHeader {
         max_len("points", points.len(), (self.intrinsics.width * self.intrinsics.height) as usize)?;
         match points.iter().position(|p| !p.is_finite()) {
             None => Ok(()),
-            Some(i) => Err(ValidationError::new(format!("points[{i}]"), format!("is not finite: {:?}", points[i]))),
+            Some(i) => {
+                Err(ValidationError::new(format!("points[{i}]"), format!("is not finite: {:?}", points[i])))
+            }
         }
     }
 }
@@ -164,12 +169,18 @@ impl Validate for GridSpec {
         use crate::limits::{MAX_GRID_CELLS, MIN_GRID_CELLS};
         for (name, n) in [("grid.cells_x", self.cells_x), ("grid.cells_y", self.cells_y)] {
             if !(MIN_GRID_CELLS..=MAX_GRID_CELLS).contains(&n) {
-                return Err(ValidationError::new(name, format!("is {n}, must be {MIN_GRID_CELLS}..={MAX_GRID_CELLS}")));
+                return Err(ValidationError::new(
+                    name,
+                    format!("is {n}, must be {MIN_GRID_CELLS}..={MAX_GRID_CELLS}"),
+                ));
             }
         }
         finite("grid.origin", &self.origin)?;
         if !(self.cell_size.is_finite() && self.cell_size > 0.0) {
-            return Err(ValidationError::new("grid.cell_size", format!("is {}, must be > 0", self.cell_size)));
+            return Err(ValidationError::new(
+                "grid.cell_size",
+                format!("is {}, must be > 0", self.cell_size),
+            ));
         }
         Ok(())
     }
@@ -195,12 +206,19 @@ impl OccupancyHeader {
         if cells.len() != self.grid.len() {
             return Err(ValidationError::new(
                 "cells",
-                format!("has {} cells, the grid is {} x {}", cells.len(), self.grid.cells_x, self.grid.cells_y),
+                format!(
+                    "has {} cells, the grid is {} x {}",
+                    cells.len(),
+                    self.grid.cells_x,
+                    self.grid.cells_y
+                ),
             ));
         }
         match cells.iter().position(|&c| c > 1) {
             None => Ok(()),
-            Some(i) => Err(ValidationError::new(format!("cells[{i}]"), format!("is {}, must be 0 or 1", cells[i]))),
+            Some(i) => {
+                Err(ValidationError::new(format!("cells[{i}]"), format!("is {}, must be 0 or 1", cells[i])))
+            }
         }
     }
 }
@@ -383,7 +401,14 @@ mod tests {
     #[test]
     fn cloud_validation_checks_points_and_length() {
         let h = CloudHeader {
-            intrinsics: Intrinsics { width: 2, height: 2, fx: 1.0, fy: 1.0, range_max: 6.0, ..Default::default() },
+            intrinsics: Intrinsics {
+                width: 2,
+                height: 2,
+                fx: 1.0,
+                fy: 1.0,
+                range_max: 6.0,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let p = Point { x: 1.0, y: 0.0, z: 2.0, pixel: 0 };

@@ -61,7 +61,10 @@ impl Peer {
                     }
                 }
                 Err(RecvTimeoutError::Timeout) => {
-                    panic!("{}: no line starting with {prefix:?} within {timeout:?}; saw {:?}", self.name, self.seen)
+                    panic!(
+                        "{}: no line starting with {prefix:?} within {timeout:?}; saw {:?}",
+                        self.name, self.seen
+                    )
                 }
                 Err(RecvTimeoutError::Disconnected) => {
                     panic!("{}: exited before printing {prefix:?}; saw {:?}", self.name, self.seen)

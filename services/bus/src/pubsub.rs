@@ -94,7 +94,13 @@ impl<T: Message> Subscriber<T> {
             .subscriber_builder()
             .create()
             .map_err(|e| BusError::setup(format!("subscriber on {data}"), e))?;
-        Ok(Self { topic: topic.to_owned(), port, wake: listener(bus, &wake)?, node: bus.node.clone(), rejected: 0 })
+        Ok(Self {
+            topic: topic.to_owned(),
+            port,
+            wake: listener(bus, &wake)?,
+            node: bus.node.clone(),
+            rejected: 0,
+        })
     }
 
     /// The next message, if one is waiting. A message that fails validation is dropped and

@@ -24,7 +24,8 @@ impl<T: Debug + Copy + Zeroable + ZeroCopySend + 'static> Item for T {}
 /// Checks a received header and slice; the default for each message lives in shared_types.
 pub type Validator<H, T> = fn(&H, &[T]) -> Result<(), ValidationError>;
 
-type PortFactory<H, T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [T], H>;
+type PortFactory<H, T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [T], H>;
 
 fn service<H: Header, T: Item>(bus: &Bus, name: &ServiceName) -> Result<PortFactory<H, T>, BusError> {
     bus.node
@@ -76,7 +77,12 @@ impl<H: Header, T: Item> SlicePublisher<H, T> {
     }
 
     /// Sends `len` items, each written once straight into shared memory by `item(i)`.
-    pub fn send_from_fn(&self, len: usize, header: impl FnOnce(&mut H), item: impl FnMut(usize) -> T) -> Result<(), BusError> {
+    pub fn send_from_fn(
+        &self,
+        len: usize,
+        header: impl FnOnce(&mut H),
+        item: impl FnMut(usize) -> T,
+    ) -> Result<(), BusError> {
         self.check_len(len)?;
         let mut sample = self.port.loan_slice_uninit(len).map_err(|e| BusError::transfer(&self.topic, e))?;
         header(sample.user_header_mut());
@@ -86,7 +92,8 @@ impl<H: Header, T: Item> SlicePublisher<H, T> {
     /// Sends a copy of `items`.
     pub fn send_from_slice(&self, header: impl FnOnce(&mut H), items: &[T]) -> Result<(), BusError> {
         self.check_len(items.len())?;
-        let mut sample = self.port.loan_slice_uninit(items.len()).map_err(|e| BusError::transfer(&self.topic, e))?;
+        let mut sample =
+            self.port.loan_slice_uninit(items.len()).map_err(|e| BusError::transfer(&self.topic, e))?;
         header(sample.user_header_mut());
         self.finish(sample.write_from_slice(items))
     }

@@ -13,7 +13,10 @@ use crate::node::{Bus, MAX_NODES};
 /// kernel wait): an idle wake-up ten times a second, never a busy loop.
 const TERMINATION_CHECK: Duration = Duration::from_millis(100);
 
-fn event_service(bus: &Bus, name: &ServiceName) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, BusError> {
+fn event_service(
+    bus: &Bus,
+    name: &ServiceName,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, BusError> {
     bus.node
         .service_builder(name)
         .event()

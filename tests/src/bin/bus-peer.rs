@@ -42,7 +42,8 @@ fn ack(publisher: &Publisher<Command>, seq: u64) -> Result<(), BusError> {
 
 fn recv_cloud(run: &str, seed: u64) -> Result<(), BusError> {
     let bus = Bus::open(run, "recv-cloud")?;
-    let mut clouds = SliceSubscriber::<CloudHeader, Point>::new(&bus, "point_cloud", CloudHeader::validate_cloud)?;
+    let mut clouds =
+        SliceSubscriber::<CloudHeader, Point>::new(&bus, "point_cloud", CloudHeader::validate_cloud)?;
     let acks = Publisher::<Command>::new(&bus, "ack")?;
     println!("ready");
     let mut handled = 0;
@@ -51,7 +52,8 @@ fn recv_cloud(run: &str, seed: u64) -> Result<(), BusError> {
             Ok(cloud) => {
                 let points = cloud.items();
                 let bad = (0..N).find(|&i| {
-                    points.get(i).map(|p| bytemuck::bytes_of(p) != bytemuck::bytes_of(&test_point(seed, i))) != Some(false)
+                    points.get(i).map(|p| bytemuck::bytes_of(p) != bytemuck::bytes_of(&test_point(seed, i)))
+                        != Some(false)
                 });
                 match bad {
                     None if points.len() == N => println!("received {} points, all equal", points.len()),
