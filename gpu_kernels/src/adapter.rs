@@ -95,13 +95,13 @@ impl Compute {
         let chosen = match policy {
             ComputePolicy::Gpu => Some(pick(AdapterKind::HardwareGpu).ok_or_else(|| {
                 ComputeError(format!(
-                    "GMIPC_COMPUTE=gpu: no hardware GPU adapter found (adapters: {}); use auto or software",
+                    "compute policy gpu: no hardware GPU adapter found (adapters: {}); use auto or software",
                     found()
                 ))
             })?),
             ComputePolicy::Software => Some(pick(AdapterKind::Software).ok_or_else(|| {
                 ComputeError(format!(
-                    "GMIPC_COMPUTE=software: no software Vulkan adapter found (adapters: {}); \
+                    "compute policy software: no software Vulkan adapter found (adapters: {}); \
                      install Mesa lavapipe (Debian package mesa-vulkan-drivers)",
                     found()
                 ))

@@ -1,1 +1,75 @@
-fn main() {}
+//! `gmipc`: the command-line front of the project. Each subcommand lives in a module of its own.
+
+mod info;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// GM-IPC: learned, certified uncertainty sets around a perception module, and a planner that
+/// drives safely around them.
+#[derive(Parser)]
+#[command(name = "gmipc", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Show the compute adapter gmipc would use and the configuration it would load.
+    ///
+    /// The adapter follows GMIPC_COMPUTE=auto|gpu|software|cpu (default: the config's
+    /// compute.adapter, itself "auto"). The config is validated first; a bad one is reported
+    /// on one line with the line or key at fault.
+    Info(info::Args),
+}
+
+/// A failure to report: one line on stderr, and the exit code.
+pub struct Failure {
+    pub message: String,
+    pub code: u8,
+}
+
+impl Failure {
+    /// Bad input from the user (config, arguments): exit code 2.
+    pub fn input(message: impl Into<String>) -> Self {
+        Self { message: message.into(), code: 2 }
+    }
+
+    /// The environment cannot do what was asked (no such adapter, a stage died): exit code 1.
+    pub fn runtime(message: impl Into<String>) -> Self {
+        Self { message: message.into(), code: 1 }
+    }
+}
+
+fn main() -> ExitCode {
+    quiet_mesa_wsi();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(args) => info::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("gmipc: error: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+/// Mesa's Vulkan WSI complains on stderr when XDG_RUNTIME_DIR is unset (as under CI or sudo),
+/// although compute never presents; point it at a private directory instead.
+fn quiet_mesa_wsi() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return;
+    }
+    // SAFETY: getuid has no preconditions.
+    let dir = std::env::temp_dir().join(format!("gmipc-xdg-{}", unsafe { libc::getuid() }));
+    if std::fs::create_dir_all(&dir).is_ok() {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+        // SAFETY: called first thing in main, before any thread exists.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+    }
+}
