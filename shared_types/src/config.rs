@@ -18,6 +18,7 @@ pub struct Config {
     pub camera: CameraConfig,
     pub grid: GridConfig,
     pub ipc: IpcConfig,
+    pub truth: TruthConfig,
     pub compute: ComputeConfig,
 }
 
@@ -47,11 +48,29 @@ pub struct RobotConfig {
     pub max_speed: f64,
     /// Distance to the goal that counts as arrived (m).
     pub goal_tolerance: f64,
+    /// Fraction of the turn towards the direction of travel the camera makes per step.
+    pub heading_smoothing: f64,
 }
 
 impl Default for RobotConfig {
     fn default() -> Self {
-        Self { radius: 0.2, max_speed: 0.4, goal_tolerance: 0.2 }
+        Self { radius: 0.2, max_speed: 0.4, goal_tolerance: 0.2, heading_smoothing: 0.5 }
+    }
+}
+
+/// How the ground truth V_t is made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TruthConfig {
+    /// Lattice spacing of the footprint samples (m).
+    pub sample_spacing: f64,
+    /// Camera rays that must hit an obstacle for it to count as seen this step.
+    pub min_visible_hits: u32,
+}
+
+impl Default for TruthConfig {
+    fn default() -> Self {
+        Self { sample_spacing: 0.025, min_visible_hits: 5 }
     }
 }
 
@@ -172,9 +191,11 @@ pub struct ComputeConfig {
     pub adapter: ComputePolicy,
 }
 
-/// A config that could not be read, parsed or validated.
+/// A TOML file (config or scene) that could not be read, parsed or validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConfigError {
+    /// What kind of file: "config", "scene".
+    pub what: &'static str,
     pub path: Option<PathBuf>,
     /// 1-based line of the fault, when it comes from the TOML text.
     pub line: Option<usize>,
@@ -186,8 +207,8 @@ pub struct ConfigError {
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match &self.path {
-            Some(p) => write!(f, "config {}", p.display())?,
-            None => write!(f, "config")?,
+            Some(p) => write!(f, "{} {}", self.what, p.display())?,
+            None => write!(f, "{}", self.what)?,
         }
         if let Some(line) = self.line {
             write!(f, ", line {line}")?;
@@ -204,21 +225,13 @@ impl std::error::Error for ConfigError {}
 impl Config {
     /// Reads, parses and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            path: Some(path.to_owned()),
-            line: None,
-            key: None,
-            message: format!("cannot read: {e}"),
-        })?;
+        let text = read_text("config", path)?;
         Self::parse(&text).map_err(|e| ConfigError { path: Some(path.to_owned()), ..e })
     }
 
     /// Parses and validates TOML text.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| {
-            let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-            ConfigError { path: None, line, key: None, message: one_line(e.message()) }
-        })?;
+        let config: Config = parse_toml("config", text)?;
         config.validate()?;
         Ok(config)
     }
@@ -238,6 +251,9 @@ impl Config {
         in_range("robot.radius", b.radius, 0.0, 2.0)?;
         in_range("robot.max_speed", b.max_speed, 1e-3, 10.0)?;
         in_range("robot.goal_tolerance", b.goal_tolerance, 1e-3, 5.0)?;
+        in_range("robot.heading_smoothing", b.heading_smoothing, 0.01, 1.0)?;
+        in_range("truth.sample_spacing", self.truth.sample_spacing, 0.005, 0.5)?;
+        in_range_u("truth.min_visible_hits", self.truth.min_visible_hits as u64, 1, 100_000)?;
 
         let c = &self.camera;
         in_range_u("camera.width", c.width as u64, 4, 4096)?;
@@ -274,12 +290,36 @@ impl Config {
     }
 }
 
+/// Reads a TOML file as text, naming it in the error.
+pub fn read_text(what: &'static str, path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|e| ConfigError {
+        what,
+        path: Some(path.to_owned()),
+        line: None,
+        key: None,
+        message: format!("cannot read: {e}"),
+    })
+}
+
+/// Deserializes TOML text; a syntax or type error names its line, on one line.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(what: &'static str, text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| {
+        let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        ConfigError { what, path: None, line, key: None, message: one_line(e.message()) }
+    })
+}
+
+/// An error about the value of `key`.
+pub fn bad_value(what: &'static str, key: &str, message: String) -> ConfigError {
+    ConfigError { what, path: None, line: None, key: Some(key.to_owned()), message }
+}
+
 fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 fn bad_key(key: &str, message: String) -> ConfigError {
-    ConfigError { path: None, line: None, key: Some(key.to_owned()), message }
+    bad_value("config", key, message)
 }
 
 fn in_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {

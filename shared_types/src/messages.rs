@@ -72,6 +72,16 @@ pub struct CameraPose {
     pub yaw: f32,
 }
 
+impl CameraPose {
+    /// A camera-frame point (x right, y down, z forward) in the world frame (z up). The camera
+    /// looks horizontally along `yaw`.
+    pub fn to_world(&self, p: &Point) -> [f32; 3] {
+        let (s, c) = self.yaw.sin_cos();
+        // Columns: right = (s, -c, 0), down = (0, 0, -1), forward = (c, s, 0).
+        [self.position[0] + s * p.x + c * p.z, self.position[1] - c * p.x + s * p.z, self.position[2] - p.y]
+    }
+}
+
 /// Pinhole intrinsics and the valid depth range.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable, ZeroCopySend)]

@@ -1,0 +1,201 @@
+//! The paper's four scenarios as pure functions of (scenario, seed).
+
+use core::fmt;
+use core::str::FromStr;
+use std::f64::consts::{FRAC_PI_2, TAU};
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::furniture::{ChairSize, FurnitureKind, Obstacle, SofaSize, chair, l_sofa};
+
+/// Robot-sized clearances that make a scene usable.
+pub const MIN_GAP: f64 = 0.5;
+const START_CLEARANCE: f64 = 0.6;
+const ARENA_HALF: f64 = 5.0;
+/// Random streams (see `rng_for`).
+pub(crate) const STREAM_SCENE: u64 = 1;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scenario {
+    Chair,
+    Sofa,
+    MultiSofa,
+    Mixed,
+}
+
+impl Scenario {
+    pub const ALL: [Scenario; 4] = [Scenario::Chair, Scenario::Sofa, Scenario::MultiSofa, Scenario::Mixed];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Scenario::Chair => "chair",
+            Scenario::Sofa => "sofa",
+            Scenario::MultiSofa => "multi-sofa",
+            Scenario::Mixed => "mixed",
+        }
+    }
+
+    fn furniture(self) -> &'static [FurnitureKind] {
+        match self {
+            Scenario::Chair => &[FurnitureKind::Chair],
+            Scenario::Sofa => &[FurnitureKind::LSofa],
+            Scenario::MultiSofa => &[FurnitureKind::LSofa, FurnitureKind::LSofa],
+            Scenario::Mixed => &[FurnitureKind::LSofa, FurnitureKind::Chair],
+        }
+    }
+}
+
+impl fmt::Display for Scenario {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Scenario {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Scenario::ALL
+            .into_iter()
+            .find(|sc| sc.as_str() == s)
+            .ok_or_else(|| format!("unknown scenario {s:?}: expected chair, sofa, multi-sofa or mixed"))
+    }
+}
+
+/// A trial's world: obstacles, where the robot starts and where it must go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// Scenario name, or "custom" for a scene file.
+    pub scenario: String,
+    pub seed: u64,
+    pub obstacles: Vec<Obstacle>,
+    pub start: [f64; 2],
+    pub goal: [f64; 2],
+}
+
+impl Scene {
+    /// The scene of `scenario` for `seed`: the same pair always gives the same scene.
+    pub fn generate(scenario: Scenario, seed: u64) -> Scene {
+        let mut rng = crate::rng_for(seed, STREAM_SCENE, 0);
+        loop {
+            if let Some(scene) = try_layout(scenario, seed, &mut rng) {
+                return scene;
+            }
+        }
+    }
+
+    /// Distance from `p` to the nearest footprint.
+    pub fn clearance(&self, p: [f64; 2]) -> f64 {
+        self.obstacles.iter().map(|o| o.distance(p)).fold(f64::INFINITY, f64::min)
+    }
+}
+
+fn random_model(kind: FurnitureKind, rng: &mut impl Rng) -> Obstacle {
+    match kind {
+        FurnitureKind::Chair => chair(&ChairSize::random(rng)),
+        _ => l_sofa(&SofaSize::random(rng)),
+    }
+}
+
+fn inside_arena(o: &Obstacle, margin: f64) -> bool {
+    let (lo, hi) = o.bounds();
+    lo.iter().chain(&hi).all(|v| v.abs() <= ARENA_HALF - margin)
+}
+
+/// Smallest distance from the footprints to the segment a-b (sampled every 2 cm).
+fn segment_clearance(obstacles: &[Obstacle], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let n = ((b[0] - a[0]).hypot(b[1] - a[1]) / 0.02).ceil() as usize;
+    (0..=n)
+        .map(|i| {
+            let t = i as f64 / n as f64;
+            let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            obstacles.iter().map(|o| o.distance(p)).fold(f64::INFINITY, f64::min)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn try_layout(scenario: Scenario, seed: u64, rng: &mut impl Rng) -> Option<Scene> {
+    let kinds = scenario.furniture();
+    // Several pieces share a wider band, so gaps range from comfortable to barely passable.
+    let (bx, by) = if kinds.len() > 1 { (2.4, 1.6) } else { (1.5, 0.8) };
+    let mut obstacles: Vec<Obstacle> = Vec::new();
+    for (i, &kind) in kinds.iter().enumerate() {
+        let model = random_model(kind, rng);
+        let placed = (0..200).find_map(|_| {
+            let xy = [rng.random_range(-bx..bx), rng.random_range(-by..by)];
+            let o = model.clone().placed(xy, rng.random_range(0.0..TAU));
+            let fits = inside_arena(&o, 1.0) && obstacles.iter().all(|other| o.distance_to(other) >= MIN_GAP);
+            fits.then_some(o)
+        })?;
+        obstacles.push(Obstacle { name: format!("{}-{}", placed.name, i + 1), ..placed });
+    }
+    let start = [rng.random_range(-3.0..3.0), -(ARENA_HALF - 0.7)];
+    let goal = [rng.random_range(-3.0..3.0), ARENA_HALF - 0.7];
+    let clear = |p: [f64; 2]| obstacles.iter().all(|o| o.distance(p) >= START_CLEARANCE);
+    // The obstacles must stand in the way of the straight line, or there is nothing to avoid.
+    if !clear(start) || !clear(goal) || segment_clearance(&obstacles, start, goal) > 0.5 {
+        return None;
+    }
+    // Any of the four directions across the arena.
+    let turn = rng.random_range(0..4) as f64 * FRAC_PI_2;
+    let rot = |p: [f64; 2]| {
+        let (s, c) = turn.sin_cos();
+        [c * p[0] - s * p[1], s * p[0] + c * p[1]]
+    };
+    let obstacles = obstacles.into_iter().map(|o| o.placed([0.0, 0.0], turn)).collect();
+    Some(Scene { scenario: scenario.as_str().into(), seed, obstacles, start: rot(start), goal: rot(goal) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenes_are_pure_functions_of_scenario_and_seed() {
+        for sc in Scenario::ALL {
+            assert_eq!(Scene::generate(sc, 11), Scene::generate(sc, 11));
+            assert_ne!(Scene::generate(sc, 11), Scene::generate(sc, 12));
+        }
+    }
+
+    #[test]
+    fn scenes_respect_gaps_clearances_and_the_arena() {
+        for sc in Scenario::ALL {
+            for seed in 0..40 {
+                let s = Scene::generate(sc, seed);
+                assert_eq!(s.obstacles.len(), sc.furniture().len());
+                for (i, a) in s.obstacles.iter().enumerate() {
+                    assert!(inside_arena(a, 1.0 - 1e-9), "{sc} {seed}");
+                    for b in &s.obstacles[i + 1..] {
+                        assert!(a.distance_to(b) >= MIN_GAP - 1e-9, "{sc} {seed}");
+                    }
+                }
+                assert!(s.clearance(s.start) >= START_CLEARANCE - 1e-9);
+                assert!(s.clearance(s.goal) >= START_CLEARANCE - 1e-9);
+                let d = (s.goal[0] - s.start[0]).hypot(s.goal[1] - s.start[1]);
+                assert!(d > 8.0, "start and goal on opposite sides: {d}");
+                assert!(segment_clearance(&s.obstacles, s.start, s.goal) <= 0.5 + 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn multi_object_scenes_sometimes_leave_a_narrow_passage() {
+        let narrow = (0..100)
+            .filter(|&seed| {
+                let s = Scene::generate(Scenario::MultiSofa, seed);
+                s.obstacles[0].distance_to(&s.obstacles[1]) < 1.0
+            })
+            .count();
+        assert!(narrow > 5 && narrow < 95, "{narrow} of 100 scenes have a gap under 1 m");
+    }
+
+    #[test]
+    fn scenario_names_parse() {
+        for sc in Scenario::ALL {
+            assert_eq!(sc.as_str().parse::<Scenario>().unwrap(), sc);
+        }
+        assert!("kitchen".parse::<Scenario>().unwrap_err().contains("kitchen"));
+    }
+}
