@@ -1,6 +1,8 @@
 //! `gmipc`: the command-line front of the project. Each subcommand lives in a module of its own.
 
+mod bench;
 mod info;
+mod scene_cmd;
 
 use std::process::ExitCode;
 
@@ -23,6 +25,14 @@ enum Command {
     /// compute.adapter, itself "auto"). The config is validated first; a bad one is reported
     /// on one line with the line or key at fault.
     Info(info::Args),
+    /// Generate a scenario (or load a scene file) and write scene.json and scene.png.
+    ///
+    /// The picture is a top view of the 10 m x 10 m arena: footprints yellow, start green, goal
+    /// red, and the camera's first frame (obstacle returns blue, floor returns grey).
+    Scene(scene_cmd::Args),
+    /// Measure a part of the pipeline and print its figures (median, p90, p99).
+    #[command(subcommand)]
+    Bench(bench::Bench),
 }
 
 /// A failure to report: one line on stderr, and the exit code.
@@ -48,6 +58,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Info(args) => info::run(args),
+        Command::Scene(args) => scene_cmd::run(args),
+        Command::Bench(b) => bench::run(b),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -137,10 +137,10 @@ pub struct SofaSize {
 impl SofaSize {
     pub fn random(rng: &mut impl Rng) -> Self {
         Self {
-            long: rng.random_range(1.8..2.4),
-            short: rng.random_range(1.3..1.7),
-            seat_depth: rng.random_range(0.75..0.95),
-            back_thickness: rng.random_range(0.15..0.25),
+            long: rng.random_range(2.0..2.6),
+            short: rng.random_range(1.5..2.1),
+            seat_depth: rng.random_range(0.6..0.75),
+            back_thickness: rng.random_range(0.15..0.22),
             arm_width: rng.random_range(0.15..0.22),
             seat_height: rng.random_range(0.38..0.46),
             back_height: rng.random_range(0.75..0.90),

@@ -1,0 +1,87 @@
+//! `gmipc bench …`: measured figures, printed as a table and written as JSON.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use gmipc_eval::write::write_json;
+use gmipc_sim::{DepthCamera, Frame, Scenario, Scene, rng_for};
+use serde_json::json;
+
+use crate::Failure;
+use crate::scene_cmd::load_config;
+
+#[derive(clap::Subcommand)]
+pub enum Bench {
+    /// Depth camera: time to ray cast one frame (default 160 x 120) on one core.
+    Camera(CameraArgs),
+}
+
+#[derive(clap::Args)]
+pub struct CameraArgs {
+    /// Frames to time (after 10 warm-up frames).
+    #[arg(long, default_value_t = 300)]
+    frames: usize,
+    #[arg(long, default_value = "mixed")]
+    scenario: Scenario,
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Write camera.json into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// (p50, p90, p99, max) of `samples`, which it sorts.
+pub fn percentiles(samples: &mut [f64]) -> [f64; 4] {
+    samples.sort_by(f64::total_cmp);
+    let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+    [at(0.5), at(0.9), at(0.99), samples[samples.len() - 1]]
+}
+
+pub fn run(bench: Bench) -> Result<(), Failure> {
+    match bench {
+        Bench::Camera(a) => camera(a),
+    }
+}
+
+fn camera(args: CameraArgs) -> Result<(), Failure> {
+    if args.frames == 0 {
+        return Err(Failure::input("--frames must be at least 1"));
+    }
+    let config = load_config(&args.config)?;
+    let scene = Scene::generate(args.scenario, 1);
+    let camera = DepthCamera::new(&config.camera, &scene);
+    let mut frame = Frame::default();
+    let mut ms = Vec::with_capacity(args.frames);
+    let mut points = 0usize;
+    // Walk the robot along the start-goal line so frames see more or less furniture.
+    for k in 0..args.frames + 10 {
+        let t = (k % 100) as f64 / 100.0;
+        let p = [scene.start[0] + t * (scene.goal[0] - scene.start[0]), scene.start[1] + t * (scene.goal[1] - scene.start[1])];
+        let heading = (scene.goal[1] - scene.start[1]).atan2(scene.goal[0] - scene.start[0]);
+        let mut rng = rng_for(1, 2, k as u64);
+        let t0 = Instant::now();
+        camera.capture(p, heading, &mut rng, &mut frame);
+        let dt = t0.elapsed().as_secs_f64() * 1e3;
+        if k >= 10 {
+            ms.push(dt);
+            points += frame.points.len();
+        }
+    }
+    let [p50, p90, p99, max] = percentiles(&mut ms);
+    let (w, h) = (config.camera.width, config.camera.height);
+    println!("depth camera, {w} x {h} rays, scenario {}, {} frames, one core", args.scenario, args.frames);
+    println!("  ms per frame: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}");
+    println!("  mean returns per frame: {:.0}", points as f64 / args.frames as f64);
+    println!("  real-time budget at 10 Hz: 100 ms; p99 uses {:.1} % of it", p99);
+    if let Some(dir) = args.out {
+        std::fs::create_dir_all(&dir).map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
+        let doc = json!({
+            "bench": "camera", "width": w, "height": h, "scenario": args.scenario.as_str(),
+            "frames": args.frames, "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max },
+            "mean_returns": points as f64 / args.frames as f64,
+        });
+        let path = dir.join("camera.json");
+        write_json(&path, &doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,9 @@
+//! Evaluation: pictures of scenes and runs (and, as the issues land, metrics, the trial runner
+//! and the paper's tables).
+
+pub mod canvas;
+mod font;
+pub mod plots;
+pub mod write;
+
+pub use canvas::{Canvas, Rgb};
