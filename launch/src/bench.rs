@@ -14,6 +14,21 @@ use crate::scene_cmd::load_config;
 pub enum Bench {
     /// Depth camera: time to ray cast one frame (default 160 x 120) on one core.
     Camera(CameraArgs),
+    /// Planner: solve time per control step (all sequential-QP iterations), N = 15, for 1, 2
+    /// and 7 ellipses, in closed loop past the ellipses.
+    Planner(PlannerArgs),
+}
+
+#[derive(clap::Args)]
+pub struct PlannerArgs {
+    /// Closed-loop runs per ellipse count (each up to 400 steps).
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Write planner.json into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -40,6 +55,7 @@ pub fn percentiles(samples: &mut [f64]) -> [f64; 4] {
 pub fn run(bench: Bench) -> Result<(), Failure> {
     match bench {
         Bench::Camera(a) => camera(a),
+        Bench::Planner(a) => planner(a),
     }
 }
 
@@ -56,7 +72,10 @@ fn camera(args: CameraArgs) -> Result<(), Failure> {
     // Walk the robot along the start-goal line so frames see more or less furniture.
     for k in 0..args.frames + 10 {
         let t = (k % 100) as f64 / 100.0;
-        let p = [scene.start[0] + t * (scene.goal[0] - scene.start[0]), scene.start[1] + t * (scene.goal[1] - scene.start[1])];
+        let p = [
+            scene.start[0] + t * (scene.goal[0] - scene.start[0]),
+            scene.start[1] + t * (scene.goal[1] - scene.start[1]),
+        ];
         let heading = (scene.goal[1] - scene.start[1]).atan2(scene.goal[0] - scene.start[0]);
         let mut rng = rng_for(1, 2, k as u64);
         let t0 = Instant::now();
@@ -74,14 +93,84 @@ fn camera(args: CameraArgs) -> Result<(), Failure> {
     println!("  mean returns per frame: {:.0}", points as f64 / args.frames as f64);
     println!("  real-time budget at 10 Hz: 100 ms; p99 uses {:.1} % of it", p99);
     if let Some(dir) = args.out {
-        std::fs::create_dir_all(&dir).map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
         let doc = json!({
             "bench": "camera", "width": w, "height": h, "scenario": args.scenario.as_str(),
             "frames": args.frames, "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max },
             "mean_returns": points as f64 / args.frames as f64,
         });
         let path = dir.join("camera.json");
-        write_json(&path, &doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+        write_json(&path, &doc)
+            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    }
+    Ok(())
+}
+
+/// `count` ellipses strewn across the straight path from (0, -4) to (0, 4).
+fn bench_ellipses(count: usize, run: usize) -> Vec<gmipc_planner::Ellipse> {
+    let mut rng = rng_for(run as u64, 9, count as u64);
+    use rand::Rng;
+    (0..count)
+        .map(|i| {
+            let y = -2.5 + 5.0 * (i as f64 + 0.5) / count as f64;
+            gmipc_planner::Ellipse {
+                center: [rng.random_range(-1.2..1.2), y + rng.random_range(-0.3..0.3)],
+                a: rng.random_range(0.4..0.9),
+                b: rng.random_range(0.3..0.5),
+                theta: rng.random_range(0.0..3.14),
+                weight: rng.random_range(0.5..1.0),
+            }
+        })
+        .collect()
+}
+
+fn planner(args: PlannerArgs) -> Result<(), Failure> {
+    let config = load_config(&args.config)?;
+    let n = config.planner.horizon;
+    println!(
+        "planner: solve time per control step, N = {n}, {} SQP iterations, {} runs each",
+        config.planner.sqp_iterations, args.runs
+    );
+    println!(
+        "  {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "ellipses", "steps", "p50 ms", "p90 ms", "p99 ms", "max ms", "fallback", "reached"
+    );
+    let mut rows = Vec::new();
+    for count in [1usize, 2, 7] {
+        let mut ms = Vec::new();
+        let (mut fallbacks, mut reached) = (0u64, 0usize);
+        for run in 0..args.runs {
+            let ellipses = bench_ellipses(count, run);
+            let mut planner = gmipc_planner::Planner::new(&config);
+            let (mut x, goal) = ([0.05, -4.2], [0.0, 4.2]);
+            for _ in 0..400 {
+                let plan = planner.plan_with(x, goal, &ellipses, config.planner.gamma_fixed);
+                ms.push(plan.solve_ns as f64 / 1e6);
+                x = [x[0] + plan.velocity[0] * config.run.dt, x[1] + plan.velocity[1] * config.run.dt];
+                if (x[0] - goal[0]).hypot(x[1] - goal[1]) <= config.robot.goal_tolerance {
+                    reached += 1;
+                    break;
+                }
+            }
+            fallbacks += planner.fallbacks();
+        }
+        let steps = ms.len();
+        let [p50, p90, p99, max] = percentiles(&mut ms);
+        println!(
+            "  {count:>8} {steps:>7} {p50:>9.3} {p90:>9.3} {p99:>9.3} {max:>9.3} {fallbacks:>9} {reached:>5}/{}",
+            args.runs
+        );
+        rows.push(json!({ "ellipses": count, "steps": steps, "ms": { "p50": p50, "p90": p90, "p99": p99, "max": max },
+            "fallback_steps": fallbacks, "reached": reached, "runs": args.runs }));
+    }
+    if let Some(dir) = args.out {
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
+        let path = dir.join("planner.json");
+        let doc = json!({ "bench": "planner", "horizon": n, "sqp_iterations": config.planner.sqp_iterations, "rows": rows });
+        write_json(&path, &doc)
+            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
     }
     Ok(())
 }

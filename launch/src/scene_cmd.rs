@@ -80,7 +80,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
         },
     });
     let json_path = args.out.join("scene.json");
-    write_json(&json_path, &doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", json_path.display())))?;
+    write_json(&json_path, &doc)
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", json_path.display())))?;
     let png_path = args.out.join("scene.png");
     scene_plot(&scene, Some(frame), config.camera.hfov_deg, config.robot.radius)
         .save(&png_path)

@@ -17,7 +17,8 @@ fn writes_scene_json_and_png() {
     let out = tmp("mixed");
     let o = gmipc(&["scene", "--scenario", "mixed", "--seed", "4", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
     assert_eq!(doc["scenario"], "mixed");
     assert_eq!(doc["seed"], 4);
     let obstacles = doc["obstacles"].as_array().unwrap();
@@ -37,7 +38,11 @@ fn writes_scene_json_and_png() {
 fn same_seed_same_json() {
     let (a, b) = (tmp("a"), tmp("b"));
     for d in [&a, &b] {
-        assert!(gmipc(&["scene", "--scenario", "sofa", "--seed", "9", "--out", d.to_str().unwrap()]).status.success());
+        assert!(
+            gmipc(&["scene", "--scenario", "sofa", "--seed", "9", "--out", d.to_str().unwrap()])
+                .status
+                .success()
+        );
     }
     assert_eq!(std::fs::read(a.join("scene.json")).unwrap(), std::fs::read(b.join("scene.json")).unwrap());
 }

@@ -19,6 +19,7 @@ pub struct Config {
     pub grid: GridConfig,
     pub ipc: IpcConfig,
     pub truth: TruthConfig,
+    pub planner: PlannerConfig,
     pub compute: ComputeConfig,
 }
 
@@ -146,6 +147,73 @@ pub struct IpcConfig {
 impl Default for IpcConfig {
     fn default() -> Self {
         Self { rho: 0.95 }
+    }
+}
+
+/// How gamma, the DCBF relaxation, is chosen each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GammaMode {
+    /// Paper eqs. (19)-(20), corrected: inverse-distance-weighted confidence mapped onto
+    /// [gamma_min, gamma_max].
+    #[default]
+    Adaptive,
+    /// `gamma_fixed` every step (the Ellip baselines).
+    Fixed,
+}
+
+/// The MPC-CBF planner (paper eq. 18).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Prediction horizon N (steps of run.dt).
+    pub horizon: u32,
+    /// Sequential-QP iterations per control step (each re-linearises the barriers).
+    pub sqp_iterations: u32,
+    /// Stage cost weight on the squared distance to the goal.
+    pub goal_weight: f64,
+    /// Terminal cost weight on the squared distance to the goal.
+    pub terminal_weight: f64,
+    /// Cost weight on the squared input.
+    pub input_weight: f64,
+    /// Linear and quadratic penalties on the barrier slacks.
+    pub slack_linear: f64,
+    pub slack_quadratic: f64,
+    /// A slack above this (in units of h) makes the step a fallback: brake.
+    pub slack_bound: f64,
+    /// Components with weight below this are not turned into barriers.
+    pub weight_threshold: f64,
+    pub gamma_mode: GammaMode,
+    pub gamma_fixed: f64,
+    pub gamma_min: f64,
+    pub gamma_max: f64,
+    /// Confidence range mapped onto [gamma_min, gamma_max].
+    pub rho_min: f64,
+    pub rho_max: f64,
+    /// epsilon of the inverse-distance weights (m).
+    pub distance_epsilon: f64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 15,
+            sqp_iterations: 2,
+            goal_weight: 1.0,
+            terminal_weight: 10.0,
+            input_weight: 0.1,
+            slack_linear: 1e4,
+            slack_quadratic: 1e3,
+            slack_bound: 0.05,
+            weight_threshold: 0.05,
+            gamma_mode: GammaMode::Adaptive,
+            gamma_fixed: 0.25,
+            gamma_min: 0.1,
+            gamma_max: 0.4,
+            rho_min: 0.5,
+            rho_max: 1.0,
+            distance_epsilon: 0.1,
+        }
     }
 }
 
@@ -278,6 +346,45 @@ impl Config {
         in_range("camera.noise_base", c.noise_base, 0.0, 1.0)?;
         in_range("camera.noise_per_m2", c.noise_per_m2, 0.0, 1.0)?;
         in_range("camera.dropout", c.dropout, 0.0, 1.0)?;
+
+        let p = &self.planner;
+        in_range_u("planner.horizon", p.horizon as u64, 1, 200)?;
+        in_range_u("planner.sqp_iterations", p.sqp_iterations as u64, 1, 20)?;
+        for (key, v) in [
+            ("planner.goal_weight", p.goal_weight),
+            ("planner.terminal_weight", p.terminal_weight),
+            ("planner.input_weight", p.input_weight),
+            ("planner.slack_linear", p.slack_linear),
+            ("planner.slack_quadratic", p.slack_quadratic),
+        ] {
+            in_range(key, v, 0.0, 1e9)?;
+        }
+        in_range("planner.slack_bound", p.slack_bound, 0.0, 1e6)?;
+        in_range("planner.weight_threshold", p.weight_threshold, 0.0, 1.0)?;
+        for (key, v) in [
+            ("planner.gamma_fixed", p.gamma_fixed),
+            ("planner.gamma_min", p.gamma_min),
+            ("planner.gamma_max", p.gamma_max),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 1.0) {
+                return Err(bad_key(key, format!("= {v} must be in (0, 1]")));
+            }
+        }
+        if p.gamma_min > p.gamma_max {
+            return Err(bad_key(
+                "planner.gamma_min",
+                format!("= {} is above planner.gamma_max = {}", p.gamma_min, p.gamma_max),
+            ));
+        }
+        in_range("planner.rho_min", p.rho_min, 0.0, 1.0)?;
+        in_range("planner.rho_max", p.rho_max, 0.0, 1.0)?;
+        if p.rho_min >= p.rho_max {
+            return Err(bad_key(
+                "planner.rho_min",
+                format!("= {} is not below planner.rho_max = {}", p.rho_min, p.rho_max),
+            ));
+        }
+        in_range("planner.distance_epsilon", p.distance_epsilon, 1e-6, 10.0)?;
 
         let g = &self.grid;
         in_range_u("grid.cells", g.cells as u64, MIN_GRID_CELLS as u64, MAX_GRID_CELLS as u64)?;

@@ -65,7 +65,14 @@ impl Canvas {
     }
 
     /// Fills the pixels whose centres satisfy `inside(world point)` within a world bounding box.
-    pub fn fill_where(&mut self, lo: [f64; 2], hi: [f64; 2], c: Rgb, alpha: f64, inside: impl Fn([f64; 2]) -> bool) {
+    pub fn fill_where(
+        &mut self,
+        lo: [f64; 2],
+        hi: [f64; 2],
+        c: Rgb,
+        alpha: f64,
+        inside: impl Fn([f64; 2]) -> bool,
+    ) {
         let (a, b) = (self.to_px([lo[0], hi[1]]), self.to_px([hi[0], lo[1]]));
         let s = self.scale();
         for y in a[1].floor().max(0.0) as i64..=b[1].ceil().min(self.height as f64) as i64 {

@@ -1,0 +1,151 @@
+//! The planner in closed loop with exact single-integrator dynamics and given ellipses.
+
+use gmipc_planner::{Ellipse, Planner};
+use shared_types::config::Config;
+use shared_types::{Component, PlanStatus, RobotState};
+
+/// h may dip below zero by solver tolerance and the linearisation of the current-state term.
+const H_TOL: f64 = 1e-3;
+
+struct Run {
+    path: Vec<[f64; 2]>,
+    reached: bool,
+    min_h: f64,
+    statuses: Vec<PlanStatus>,
+}
+
+fn drive(start: [f64; 2], goal: [f64; 2], ellipses: &[Ellipse], steps: usize, gamma: f64) -> Run {
+    let config = Config::default();
+    let mut planner = Planner::new(&config);
+    let mut x = start;
+    let mut run = Run { path: vec![x], reached: false, min_h: f64::INFINITY, statuses: Vec::new() };
+    for _ in 0..steps {
+        let plan = planner.plan_with(x, goal, ellipses, gamma);
+        assert!(plan.velocity.iter().all(|v| v.is_finite()));
+        assert!(plan.velocity[0].hypot(plan.velocity[1]) <= config.robot.max_speed + 1e-9);
+        run.statuses.push(plan.status);
+        x = [x[0] + plan.velocity[0] * config.run.dt, x[1] + plan.velocity[1] * config.run.dt];
+        run.path.push(x);
+        run.min_h = ellipses.iter().map(|e| e.h(x)).fold(run.min_h, f64::min);
+        if (x[0] - goal[0]).hypot(x[1] - goal[1]) <= config.robot.goal_tolerance {
+            run.reached = true;
+            break;
+        }
+    }
+    run
+}
+
+fn circle(center: [f64; 2], r: f64) -> Ellipse {
+    Ellipse { center, a: r, b: r, theta: 0.0, weight: 1.0 }
+}
+
+#[test]
+fn goes_round_one_ellipse_and_reaches_the_goal() {
+    let e = Ellipse { center: [0.15, 0.0], a: 1.2, b: 0.7, theta: 0.3, weight: 0.9 };
+    let run = drive([0.0, -3.5], [0.0, 3.5], &[e], 500, 0.25);
+    assert!(run.reached, "ended at {:?}", run.path.last());
+    assert!(run.min_h >= -H_TOL, "min h {}", run.min_h);
+    assert!(run.statuses.iter().all(|s| *s != PlanStatus::Fallback));
+}
+
+#[test]
+fn passes_through_a_gap_wider_than_the_robot() {
+    // Inflated ellipses 0.6 m apart: the raw obstacles leave 1.0 m for a 0.4 m robot.
+    let es = [circle([-1.0, 0.0], 0.7), circle([1.0, 0.0], 0.7)];
+    let run = drive([0.05, -3.0], [0.05, 3.0], &es, 500, 0.25);
+    assert!(run.reached);
+    assert!(run.min_h >= -H_TOL, "min h {}", run.min_h);
+    let crossing = run.path.iter().find(|p| p[1] >= 0.0).unwrap();
+    assert!(crossing[0].abs() < 0.3, "crossed y = 0 at x = {}", crossing[0]);
+}
+
+#[test]
+fn started_inside_an_ellipse_it_leaves_it() {
+    let e = circle([0.0, 0.0], 1.0);
+    // h = 0.9^2 - 1 = -0.19: inside, near the boundary.
+    let start = [0.9, 0.0];
+    assert!(e.h(start) < 0.0);
+    let run = drive(start, [4.0, 0.5], &[e], 40, 0.25);
+    let left = run.path.iter().position(|p| e.h(*p) >= 0.0).expect("never left the ellipse");
+    assert!(left <= 10, "left after {left} steps");
+    let after = &run.path[left..];
+    assert!(after.iter().all(|p| e.h(*p) >= -H_TOL), "re-entered the ellipse");
+}
+
+#[test]
+fn an_impossible_case_brakes_and_is_counted() {
+    let config = Config::default();
+    let mut planner = Planner::new(&config);
+    // At the centre of a 2 m circle the barrier demands h to rise from -1 by 0.25 in one
+    // 4 cm step: no input can do it.
+    let e = circle([0.0, 0.0], 2.0);
+    for n in 1..=3 {
+        let plan = planner.plan_with([0.0, 0.0], [4.0, 0.0], &[e], 0.25);
+        assert_eq!(plan.status, PlanStatus::Fallback);
+        assert_eq!(plan.velocity, [0.0, 0.0]);
+        assert!(plan.reason.as_deref().unwrap().contains("slack"), "{:?}", plan.reason);
+        assert_eq!(planner.fallbacks(), n);
+    }
+    // The planner recovers as soon as the problem is feasible again.
+    let plan = planner.plan_with([3.0, 0.0], [4.0, 0.0], &[e], 0.25);
+    assert_ne!(plan.status, PlanStatus::Fallback);
+    assert_eq!(planner.fallbacks(), 3);
+}
+
+#[test]
+fn non_finite_inputs_give_a_braking_command() {
+    let mut planner = Planner::new(&Config::default());
+    let plan = planner.plan_with([f64::NAN, 0.0], [1.0, 1.0], &[], 0.25);
+    assert_eq!(plan.status, PlanStatus::Fallback);
+    assert_eq!(plan.velocity, [0.0, 0.0]);
+}
+
+#[test]
+fn commands_are_finite_and_bounded_for_odd_mixtures() {
+    let config = Config::default();
+    let mut planner = Planner::new(&config);
+    let mut seed = 7u64;
+    let mut next = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..200 {
+        let comps: Vec<Component> = (0..(next() * 9.0) as usize)
+            .map(|_| {
+                let (a, b) = (next() * 2.0 + 1e-6, next() * 2.0 + 1e-6);
+                let c = (next() - 0.5) * 2.0 * (a * b).sqrt() * 0.999;
+                Component {
+                    mean: [(next() * 10.0 - 5.0) as f32, (next() * 10.0 - 5.0) as f32],
+                    cov: [a as f32, c as f32, b as f32],
+                    weight: next().max(1e-3) as f32,
+                }
+            })
+            .collect();
+        let robot = RobotState {
+            position: [(next() * 9.0 - 4.5) as f32, (next() * 9.0 - 4.5) as f32],
+            goal: [(next() * 9.0 - 4.5) as f32, (next() * 9.0 - 4.5) as f32],
+            radius: 0.2,
+            ..Default::default()
+        };
+        let plan = planner.plan(&robot, &comps);
+        assert!(plan.velocity.iter().all(|v| v.is_finite()));
+        assert!(plan.velocity[0].hypot(plan.velocity[1]) <= config.robot.max_speed + 1e-9);
+        assert!(plan.ellipses <= shared_types::limits::K_MAX);
+        if plan.status != PlanStatus::Fallback {
+            assert!(plan.gamma >= config.planner.gamma_min && plan.gamma <= config.planner.gamma_max);
+        }
+    }
+}
+
+#[test]
+fn light_components_are_not_barriers() {
+    let planner = Planner::new(&Config::default());
+    let comps = [
+        Component { mean: [0.0, 0.0], cov: [0.1, 0.0, 0.1], weight: 0.9 },
+        Component { mean: [1.0, 0.0], cov: [0.1, 0.0, 0.1], weight: 0.01 },
+    ];
+    let es = planner.ellipses(&comps);
+    assert_eq!(es.len(), 1);
+    // 95 % ellipse of variance 0.1, grown by the 0.2 m radius.
+    assert!((es[0].a - ((0.1f64 * 5.991464547).sqrt() + 0.2)).abs() < 1e-6);
+}
