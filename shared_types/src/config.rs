@@ -192,6 +192,10 @@ pub struct PlannerConfig {
     pub rho_max: f64,
     /// epsilon of the inverse-distance weights (m).
     pub distance_epsilon: f64,
+    /// The MPC tracks the point this far (m) along an A* path round the ellipses, instead of
+    /// the goal itself, so it does not stall in front of concave obstacle sets; 0 turns the
+    /// guide off (pure goal tracking, as printed in the paper).
+    pub guide_lookahead: f64,
 }
 
 impl Default for PlannerConfig {
@@ -213,6 +217,7 @@ impl Default for PlannerConfig {
             rho_min: 0.5,
             rho_max: 1.0,
             distance_epsilon: 0.1,
+            guide_lookahead: 1.2,
         }
     }
 }
@@ -385,6 +390,7 @@ impl Config {
             ));
         }
         in_range("planner.distance_epsilon", p.distance_epsilon, 1e-6, 10.0)?;
+        in_range("planner.guide_lookahead", p.guide_lookahead, 0.0, 20.0)?;
 
         let g = &self.grid;
         in_range_u("grid.cells", g.cells as u64, MIN_GRID_CELLS as u64, MAX_GRID_CELLS as u64)?;

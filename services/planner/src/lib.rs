@@ -4,6 +4,7 @@
 
 pub mod ellipse;
 pub mod gamma;
+mod guide;
 mod mpc;
 mod pattern;
 

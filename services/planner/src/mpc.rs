@@ -24,6 +24,7 @@ use shared_types::{Component, PlanStatus, RobotState};
 
 use crate::ellipse::{Ellipse, chi2_2};
 use crate::gamma::adaptive_gamma;
+use crate::guide::Guide;
 use crate::pattern::Pattern;
 
 /// A slack above this counts as active (the step is "relaxed").
@@ -48,6 +49,8 @@ pub struct Plan {
     pub predicted: Vec<[f64; 2]>,
     /// Why the step fell back, if it did.
     pub reason: Option<String>,
+    /// The point the MPC tracked this step (the goal, or the guide's carrot).
+    pub target: [f64; 2],
 }
 
 /// Entry ids of one DCBF row.
@@ -74,6 +77,12 @@ pub struct Planner {
     solver: DefaultSolver<f64>,
     previous: Option<Vec<[f64; 2]>>,
     fallbacks: u64,
+    guide: Guide,
+}
+
+/// A 10 cm guide grid over the 10 m arena.
+fn cfg_guide_cells() -> usize {
+    100
 }
 
 fn settings() -> DefaultSettings<f64> {
@@ -208,6 +217,7 @@ impl Planner {
             solver,
             previous: None,
             fallbacks: 0,
+            guide: Guide::new(cfg_guide_cells()),
         }
     }
 
@@ -251,6 +261,7 @@ impl Planner {
             solve_ns: 0,
             predicted: Vec::new(),
             reason: None,
+            target: goal,
         };
         if !(x0.iter().chain(&goal).all(|v| v.is_finite()) && gamma.is_finite()) {
             return self.fall_back(plan, start, "non-finite robot state or gamma".into());
@@ -267,8 +278,15 @@ impl Planner {
         let chosen: Vec<Ellipse> = chosen.into_iter().map(|(_, e)| e).collect();
         plan.ellipses = chosen.len();
 
-        self.set_start_and_goal(x0, goal);
-        let mut guess = self.initial_guess(x0, goal);
+        // Track a point along a free path, not the goal itself, when the guide is on.
+        let target = if self.cfg.guide_lookahead > 0.0 {
+            self.guide.carrot(x0, goal, ellipses, self.cfg.guide_lookahead)
+        } else {
+            goal
+        };
+        plan.target = target;
+        self.set_start_and_goal(x0, target);
+        let mut guess = self.initial_guess(x0, target);
         for it in 0..self.cfg.sqp_iterations {
             self.linearise(x0, &guess, &chosen, gamma);
             if let Err(e) = self.push_data() {

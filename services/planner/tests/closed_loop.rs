@@ -149,3 +149,14 @@ fn light_components_are_not_barriers() {
     // 95 % ellipse of variance 0.1, grown by the 0.2 m radius.
     assert!((es[0].a - ((0.1f64 * 5.991464547).sqrt() + 0.2)).abs() < 1e-6);
 }
+
+#[test]
+fn the_guide_leads_out_of_a_concave_trap() {
+    // A cup of ellipses open towards the robot, the goal behind its bottom.
+    let mut cup: Vec<Ellipse> = (-2..=2).map(|i| circle([i as f64 * 0.45, 0.0], 0.35)).collect();
+    cup.push(circle([-1.0, -0.5], 0.35));
+    cup.push(circle([1.0, -0.5], 0.35));
+    let run = drive([0.0, -1.0], [0.0, 3.0], &cup, 500, 0.25);
+    assert!(run.reached, "stuck at {:?}", run.path.last());
+    assert!(run.min_h >= -H_TOL, "min h {}", run.min_h);
+}

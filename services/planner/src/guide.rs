@@ -1,0 +1,182 @@
+//! A coarse global guide for the local MPC. Goal-seeking MPC with barrier constraints stalls in
+//! front of concave obstacle sets (the inside of an L-sofa, a chain of ellipses); so each step
+//! an A* search over a coarse grid of the arena, with every cell inside an ellipse blocked,
+//! gives a path to the goal, and the MPC tracks a point `lookahead` metres along it.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use crate::ellipse::Ellipse;
+
+const HALF: f64 = 5.0;
+
+pub(crate) struct Guide {
+    cells: usize,
+    size: f64,
+    blocked: Vec<bool>,
+    cost: Vec<f64>,
+    parent: Vec<u32>,
+    heap: BinaryHeap<Open>,
+}
+
+#[derive(PartialEq)]
+struct Open {
+    f: f64,
+    cell: u32,
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.f.total_cmp(&self.f).then(other.cell.cmp(&self.cell))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Guide {
+    /// A grid of `cells` x `cells` over the arena.
+    pub fn new(cells: usize) -> Self {
+        let n = cells * cells;
+        Self {
+            cells,
+            size: 2.0 * HALF / cells as f64,
+            blocked: vec![false; n],
+            cost: vec![f64::INFINITY; n],
+            parent: vec![u32::MAX; n],
+            heap: BinaryHeap::new(),
+        }
+    }
+
+    fn cell_of(&self, p: [f64; 2]) -> usize {
+        let f = |v: f64| (((v + HALF) / self.size).floor().max(0.0) as usize).min(self.cells - 1);
+        f(p[1]) * self.cells + f(p[0])
+    }
+
+    fn centre(&self, c: usize) -> [f64; 2] {
+        let (i, j) = (c % self.cells, c / self.cells);
+        [-HALF + (i as f64 + 0.5) * self.size, -HALF + (j as f64 + 0.5) * self.size]
+    }
+
+    /// The point `lookahead` metres along the shortest free path from `x0` to `goal`; the goal
+    /// itself when it is nearer, there is nothing in the way, or no free path exists.
+    pub fn carrot(&mut self, x0: [f64; 2], goal: [f64; 2], ellipses: &[Ellipse], lookahead: f64) -> [f64; 2] {
+        if ellipses.is_empty() {
+            return goal;
+        }
+        self.blocked.fill(false);
+        for e in ellipses {
+            // Only the cells of the ellipse's bounding square can be inside it.
+            let (lo, hi) = (
+                self.cell_of([e.center[0] - e.a, e.center[1] - e.a]),
+                self.cell_of([e.center[0] + e.a, e.center[1] + e.a]),
+            );
+            let (i0, j0, i1, j1) = (lo % self.cells, lo / self.cells, hi % self.cells, hi / self.cells);
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    let c = j * self.cells + i;
+                    if !self.blocked[c] && e.h(self.centre(c)) < 0.0 {
+                        self.blocked[c] = true;
+                    }
+                }
+            }
+        }
+        let (start, end) = (self.cell_of(x0), self.cell_of(goal));
+        // A robot inside an ellipse, or a goal inside one, still gets a path.
+        self.blocked[start] = false;
+        self.blocked[end] = false;
+        let Some(path) = self.search(start, end) else { return goal };
+        let mut prev = x0;
+        let mut left = lookahead;
+        for &c in path.iter().rev().skip(1) {
+            let p = if c as usize == end { goal } else { self.centre(c as usize) };
+            let d = (p[0] - prev[0]).hypot(p[1] - prev[1]);
+            if d >= left {
+                let t = left / d;
+                return [prev[0] + t * (p[0] - prev[0]), prev[1] + t * (p[1] - prev[1])];
+            }
+            left -= d;
+            prev = p;
+        }
+        goal
+    }
+
+    /// Cells from `end` back to `start`.
+    fn search(&mut self, start: usize, end: usize) -> Option<Vec<u32>> {
+        self.cost.fill(f64::INFINITY);
+        self.parent.fill(u32::MAX);
+        self.heap.clear();
+        let target = self.centre(end);
+        let h = |g: &Guide, c: usize| {
+            let p = g.centre(c);
+            (p[0] - target[0]).hypot(p[1] - target[1])
+        };
+        self.cost[start] = 0.0;
+        self.heap.push(Open { f: h(self, start), cell: start as u32 });
+        let n = self.cells as i64;
+        while let Some(Open { f, cell }) = self.heap.pop() {
+            let c = cell as usize;
+            if c == end {
+                let mut path = vec![cell];
+                let mut at = c;
+                while at != start {
+                    at = self.parent[at] as usize;
+                    path.push(at as u32);
+                }
+                return Some(path);
+            }
+            if f > self.cost[c] + h(self, c) + 1e-9 {
+                continue;
+            }
+            let (i, j) = ((c % self.cells) as i64, (c / self.cells) as i64);
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let (a, b) = (i + di, j + dj);
+                if a < 0 || b < 0 || a >= n || b >= n {
+                    continue;
+                }
+                let d = (b * n + a) as usize;
+                if self.blocked[d] {
+                    continue;
+                }
+                // No corner cutting between two blocked cells.
+                if di != 0
+                    && dj != 0
+                    && (self.blocked[(j * n + a) as usize] || self.blocked[(b * n + i) as usize])
+                {
+                    continue;
+                }
+                let g = self.cost[c]
+                    + if di != 0 && dj != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * self.size;
+                if g < self.cost[d] {
+                    self.cost[d] = g;
+                    self.parent[d] = cell;
+                    self.heap.push(Open { f: g + h(self, d), cell: d as u32 });
+                }
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_carrot_goes_round_a_wall_of_ellipses() {
+        let wall: Vec<Ellipse> = (-3..=3)
+            .map(|i| Ellipse { center: [i as f64 * 0.5, 0.0], a: 0.4, b: 0.3, theta: 0.0, weight: 1.0 })
+            .collect();
+        let mut g = Guide::new(100);
+        let c = g.carrot([0.0, -1.0], [0.0, 2.0], &wall, 1.2);
+        // Straight ahead is blocked: the carrot leads sideways towards an end of the wall.
+        assert!(c[0].abs() > 0.5, "{c:?}");
+        assert!(wall.iter().all(|e| e.h(c) >= 0.0));
+        assert_eq!(g.carrot([0.0, -1.0], [0.0, 2.0], &[], 1.2), [0.0, 2.0]);
+    }
+}
