@@ -17,6 +17,23 @@ pub enum Bench {
     /// Planner: solve time per control step (all sequential-QP iterations), N = 15, for 1, 2
     /// and 7 ellipses, in closed loop past the ellipses.
     Planner(PlannerArgs),
+    /// Perception: time per frame from camera cloud to occupancy map (clustering, boxes, error
+    /// model, rasterization on the compute adapter in use), on simulator frames.
+    Perception(PerceptionArgs),
+}
+
+#[derive(clap::Args)]
+pub struct PerceptionArgs {
+    /// Frames to time (after 10 warm-up frames).
+    #[arg(long, default_value_t = 200)]
+    frames: usize,
+    #[arg(long, default_value = "mixed")]
+    scenario: Scenario,
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Write perception.json into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -56,6 +73,7 @@ pub fn run(bench: Bench) -> Result<(), Failure> {
     match bench {
         Bench::Camera(a) => camera(a),
         Bench::Planner(a) => planner(a),
+        Bench::Perception(a) => perception(a),
     }
 }
 
@@ -169,6 +187,53 @@ fn planner(args: PlannerArgs) -> Result<(), Failure> {
             .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
         let path = dir.join("planner.json");
         let doc = json!({ "bench": "planner", "horizon": n, "sqp_iterations": config.planner.sqp_iterations, "rows": rows });
+        write_json(&path, &doc)
+            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    }
+    Ok(())
+}
+
+fn perception(args: PerceptionArgs) -> Result<(), Failure> {
+    if args.frames == 0 {
+        return Err(Failure::input("--frames must be at least 1"));
+    }
+    let config = load_config(&args.config)?;
+    let compute = gpu_kernels::Compute::from_env(config.compute.adapter)
+        .map_err(|e| Failure::runtime(e.to_string()))?;
+    let adapter = compute.report().clone();
+    let mut perception = gmipc_perception::Perception::new(&config, compute);
+    let scene = Scene::generate(args.scenario, 1);
+    let mut sim = gmipc_sim::Simulator::new(scene.clone(), &config, 0);
+    // Frames along the start-goal line, captured first so only perception is timed.
+    let total = args.frames + 10;
+    let mut clouds = Vec::with_capacity(100);
+    let dir = [scene.goal[0] - scene.start[0], scene.goal[1] - scene.start[1]];
+    let d = dir[0].hypot(dir[1]);
+    for _ in 0..100 {
+        sim.observe();
+        clouds.push((sim.cloud_header(), sim.cloud().to_vec()));
+        sim.apply([dir[0] / d * 0.4, dir[1] / d * 0.4]);
+    }
+    let mut cells = vec![0u8; perception.grid().len()];
+    let mut ms = Vec::with_capacity(args.frames);
+    for k in 0..total {
+        let (h, pts) = &clouds[k % clouds.len()];
+        let t0 = Instant::now();
+        perception.step(h, pts, &mut cells);
+        if k >= 10 {
+            ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let [p50, p90, p99, max] = percentiles(&mut ms);
+    println!("perception, scenario {}, {} frames, rasterization on {adapter}", args.scenario, args.frames);
+    println!("  ms per frame: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}");
+    if let Some(dir) = args.out {
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
+        let doc = json!({ "bench": "perception", "scenario": args.scenario.as_str(), "frames": args.frames,
+            "adapter": adapter.name, "adapter_kind": adapter.kind.as_str(),
+            "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max } });
+        let path = dir.join("perception.json");
         write_json(&path, &doc)
             .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
     }

@@ -19,6 +19,7 @@ pub struct Config {
     pub grid: GridConfig,
     pub ipc: IpcConfig,
     pub truth: TruthConfig,
+    pub perception: PerceptionConfig,
     pub planner: PlannerConfig,
     pub compute: ComputeConfig,
 }
@@ -147,6 +148,59 @@ pub struct IpcConfig {
 impl Default for IpcConfig {
     fn default() -> Self {
         Self { rho: 0.95 }
+    }
+}
+
+/// The perception stage: clustering into boxes, then a seeded error model of a learned detector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerceptionConfig {
+    /// Returns below this height are floor (m).
+    pub floor_height: f64,
+    /// Voxel size of the downsampling before clustering (m).
+    pub voxel: f64,
+    /// Points closer than this join one cluster (m).
+    pub cluster_radius: f64,
+    /// Clusters with fewer voxels are noise.
+    pub min_cluster_voxels: u32,
+    /// The error model; `false` gives the clustering's boxes untouched.
+    pub errors: bool,
+    /// Seed of the error model (combined with the step).
+    pub seed: u64,
+    /// Miss probability: miss_base + miss_sparse * exp(-voxels / miss_sparse_voxels)
+    /// + miss_far_per_m * max(0, distance - miss_far_from), capped at 0.95.
+    pub miss_base: f64,
+    pub miss_sparse: f64,
+    pub miss_sparse_voxels: f64,
+    pub miss_far_per_m: f64,
+    pub miss_far_from: f64,
+    /// Box jitter: centre (m, per axis), size (relative, per axis), yaw (degrees) standard deviations.
+    pub jitter_center: f64,
+    pub jitter_size: f64,
+    pub jitter_yaw_deg: f64,
+    /// Probability of one false box per frame, placed on the floor in view.
+    pub false_box_rate: f64,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            floor_height: 0.05,
+            voxel: 0.05,
+            cluster_radius: 0.15,
+            min_cluster_voxels: 8,
+            errors: true,
+            seed: 0,
+            miss_base: 0.03,
+            miss_sparse: 0.5,
+            miss_sparse_voxels: 25.0,
+            miss_far_per_m: 0.1,
+            miss_far_from: 4.0,
+            jitter_center: 0.05,
+            jitter_size: 0.08,
+            jitter_yaw_deg: 4.0,
+            false_box_rate: 0.05,
+        }
     }
 }
 
@@ -351,6 +405,25 @@ impl Config {
         in_range("camera.noise_base", c.noise_base, 0.0, 1.0)?;
         in_range("camera.noise_per_m2", c.noise_per_m2, 0.0, 1.0)?;
         in_range("camera.dropout", c.dropout, 0.0, 1.0)?;
+
+        let e = &self.perception;
+        in_range("perception.floor_height", e.floor_height, 0.0, 1.0)?;
+        in_range("perception.voxel", e.voxel, 0.005, 1.0)?;
+        in_range("perception.cluster_radius", e.cluster_radius, 0.01, 2.0)?;
+        in_range_u("perception.min_cluster_voxels", e.min_cluster_voxels as u64, 1, 100_000)?;
+        for (key, v) in [
+            ("perception.miss_base", e.miss_base),
+            ("perception.miss_sparse", e.miss_sparse),
+            ("perception.miss_far_per_m", e.miss_far_per_m),
+            ("perception.false_box_rate", e.false_box_rate),
+        ] {
+            in_range(key, v, 0.0, 1.0)?;
+        }
+        in_range("perception.miss_sparse_voxels", e.miss_sparse_voxels, 1e-3, 1e6)?;
+        in_range("perception.miss_far_from", e.miss_far_from, 0.0, 100.0)?;
+        in_range("perception.jitter_center", e.jitter_center, 0.0, 5.0)?;
+        in_range("perception.jitter_size", e.jitter_size, 0.0, 1.0)?;
+        in_range("perception.jitter_yaw_deg", e.jitter_yaw_deg, 0.0, 180.0)?;
 
         let p = &self.planner;
         in_range_u("planner.horizon", p.horizon as u64, 1, 200)?;

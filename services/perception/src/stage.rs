@@ -1,0 +1,158 @@
+//! The perception stage's core: cloud in, occupancy map out. No bus in here; the
+//! `gmipc-perception` binary and the in-process trial runner both call [`Perception::step`].
+
+use gpu_kernels::Compute;
+use gpu_kernels::raster::{occupancy_from_counts, rasterize_cpu};
+use rand::SeedableRng;
+use shared_types::config::{Config, PerceptionConfig};
+use shared_types::{CloudHeader, GridSpec, Point, Validate};
+
+use crate::boxfit::{DetectedBox, fit_box};
+use crate::cluster::Clusterer;
+use crate::errors::{Outcome, apply};
+
+/// What one frame did, for logs, tests and evaluation.
+#[derive(Debug, Clone, Default)]
+pub struct FrameReport {
+    pub input_points: usize,
+    pub non_finite: usize,
+    /// Points beyond the configured maximum, ignored.
+    pub truncated: usize,
+    pub floor: usize,
+    pub voxels: usize,
+    /// Boxes fitted to clusters, before the error model.
+    pub fitted: Vec<DetectedBox>,
+    /// The error model's decision for each fitted box.
+    pub outcomes: Vec<Outcome>,
+    /// Boxes after the error model: what y-hat is cut from.
+    pub boxes: Vec<DetectedBox>,
+    pub yhat_points: usize,
+    pub occupied_cells: usize,
+    /// Why something was dropped or fell back, one line each.
+    pub notes: Vec<String>,
+}
+
+pub struct Perception {
+    cfg: PerceptionConfig,
+    grid: GridSpec,
+    max_points: usize,
+    compute: Compute,
+    clusterer: Clusterer,
+    obstacle_pts: Vec<[f32; 3]>,
+    floor_pts: Vec<[f32; 3]>,
+    members: Vec<[f32; 3]>,
+    scratch: Vec<[f32; 2]>,
+    yhat: Vec<[f32; 2]>,
+    counts: Vec<u32>,
+}
+
+impl Perception {
+    pub fn new(config: &Config, compute: Compute) -> Self {
+        let grid = config.grid.spec();
+        Self {
+            cfg: config.perception.clone(),
+            grid,
+            max_points: config.camera.pixels(),
+            compute,
+            clusterer: Clusterer::default(),
+            obstacle_pts: Vec::new(),
+            floor_pts: Vec::new(),
+            members: Vec::new(),
+            scratch: Vec::new(),
+            yhat: Vec::new(),
+            counts: vec![0; grid.len()],
+        }
+    }
+
+    pub fn grid(&self) -> GridSpec {
+        self.grid
+    }
+
+    pub fn compute(&self) -> &Compute {
+        &self.compute
+    }
+
+    /// y-hat of the last frame (world xy of the points inside the boxes).
+    pub fn yhat(&self) -> &[[f32; 2]] {
+        &self.yhat
+    }
+
+    /// Turns one cloud into the occupancy map `cells` (one byte per cell of `grid()`). Bad input
+    /// (bad header, non-finite points, too many points) never fails: it is dropped, noted in the
+    /// report, and the map is whatever the rest supports (possibly empty).
+    pub fn step(&mut self, header: &CloudHeader, points: &[Point], cells: &mut [u8]) -> FrameReport {
+        let mut r = FrameReport { input_points: points.len(), ..Default::default() };
+        cells.fill(0);
+        self.yhat.clear();
+        if cells.len() != self.grid.len() {
+            r.notes.push(format!("map has {} cells, the grid {}: left empty", cells.len(), self.grid.len()));
+            return r;
+        }
+        if let Err(e) = header.validate() {
+            r.notes.push(format!("cloud header rejected ({e}): empty map"));
+            return r;
+        }
+        let points = if points.len() > self.max_points {
+            r.truncated = points.len() - self.max_points;
+            r.notes.push(format!("{} points beyond the camera's {} ignored", r.truncated, self.max_points));
+            &points[..self.max_points]
+        } else {
+            points
+        };
+        self.obstacle_pts.clear();
+        self.floor_pts.clear();
+        for p in points {
+            if !p.is_finite() {
+                r.non_finite += 1;
+                continue;
+            }
+            let w = header.camera.to_world(p);
+            if w[2] < self.cfg.floor_height as f32 {
+                self.floor_pts.push(w);
+            } else {
+                self.obstacle_pts.push(w);
+            }
+        }
+        if r.non_finite > 0 {
+            r.notes.push(format!("{} non-finite points dropped", r.non_finite));
+        }
+        r.floor = self.floor_pts.len();
+
+        let voxels = self.clusterer.downsample(&self.obstacle_pts, self.cfg.voxel as f32).len();
+        r.voxels = voxels;
+        let clusters =
+            self.clusterer.clusters(self.cfg.cluster_radius as f32, self.cfg.min_cluster_voxels as usize);
+        for c in &clusters {
+            self.members.clear();
+            self.members.extend(c.iter().map(|&i| self.clusterer.voxels()[i]));
+            r.fitted.push(fit_box(&self.members, c.len() as u32, &mut self.scratch));
+        }
+
+        let camera = [header.camera.position[0], header.camera.position[1]];
+        if self.cfg.errors {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.cfg.seed ^ 0x5EED_0F_E77E);
+            rng.set_stream(header.trace.trial);
+            rng.set_word_pos((header.trace.seq as u128) << 16);
+            apply(&self.cfg, &r.fitted, camera, &self.floor_pts, &mut rng, &mut r.boxes, &mut r.outcomes);
+        } else {
+            r.boxes = r.fitted.clone();
+        }
+
+        for p in self.obstacle_pts.iter().chain(&self.floor_pts) {
+            if r.boxes.iter().any(|b| b.contains(*p)) {
+                self.yhat.push([p[0], p[1]]);
+            }
+        }
+        r.yhat_points = self.yhat.len();
+        if let Err(e) = self.compute.rasterize(&self.grid, &self.yhat, &mut self.counts) {
+            r.notes.push(format!(
+                "rasterize on {} failed ({e}): CPU reference used",
+                self.compute.report().name
+            ));
+            rasterize_cpu(&self.grid, &self.yhat, &mut self.counts);
+        }
+        occupancy_from_counts(&self.counts, 1, cells);
+        r.occupied_cells = cells.iter().filter(|&&c| c == 1).count();
+        r
+    }
+}
