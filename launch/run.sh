@@ -1,12 +1,17 @@
 #!/usr/bin/env bash
-# The main job, from a fresh clone: installs what gmipc needs, builds it, and runs it.
-# Until the four-process pipeline lands (issue "Four processes"), the job is `gmipc info`:
-# the compute adapter gmipc uses here and the configuration it loads.
+# The main job, from a fresh clone: installs what gmipc needs, builds it, and runs one trial of
+# the mixed scenario as four processes (sim, perception, ipc, planner) on iceoryx2, with the
+# project's default mixture provider; prints the summary and the latency table.
+# Extra arguments go to `gmipc run` (e.g. --seed 7, --realtime, --ipc oracle).
 set -euo pipefail
 source "$(dirname "$0")/setup.sh"
 cd "$gmipc_root"
 ensure_cargo
 ensure_software_vulkan
 ensure_runtime_dir
-cargo build --release --locked --bin gmipc
-exec target/release/gmipc info "$@"
+cargo build --release --locked --workspace --bins
+out="${GMIPC_OUT:-out/run-mixed}"
+target/release/gmipc run --scenario mixed --seed 1 --ipc em --out "$out" "$@"
+echo
+echo "summary.json:"
+cat "$out/summary.json"

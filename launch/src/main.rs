@@ -2,6 +2,7 @@
 
 mod bench;
 mod info;
+mod run;
 mod scene_cmd;
 
 use std::process::ExitCode;
@@ -30,6 +31,12 @@ enum Command {
     /// The picture is a top view of the 10 m x 10 m arena: footprints yellow, start green, goal
     /// red, and the camera's first frame (obstacle returns blue, floor returns grey).
     Scene(scene_cmd::Args),
+    /// Run one trial as four processes (sim, perception, ipc, planner) on an iceoryx2 bus.
+    ///
+    /// Lockstep by default (deterministic); --realtime steps at 1/dt. Writes summary.json,
+    /// steps.csv, pids.json, trajectory.png and logs/ into --out, and prints the latency table.
+    /// If a stage dies, names it, shows the end of its stderr and exits 1.
+    Run(run::Args),
     /// Measure a part of the pipeline and print its figures (median, p90, p99).
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -59,6 +66,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(args) => info::run(args),
         Command::Scene(args) => scene_cmd::run(args),
+        Command::Run(args) => run::run(args),
         Command::Bench(b) => bench::run(b),
     };
     match result {

@@ -115,6 +115,25 @@ impl<T: Message> Subscriber<T> {
         wait_for(node, wake, topic, timeout, || receive_checked(port, topic, rejected))
     }
 
+    /// Sleeps until a message arrives; returns it with the outcome of its validation, for a
+    /// receiver that must answer even a bad message (the planner holds the robot for it).
+    pub fn recv_any(
+        &mut self,
+        timeout: Duration,
+    ) -> Result<(Received<T>, Option<shared_types::ValidationError>), BusError> {
+        let Self { topic, port, wake, node, rejected } = self;
+        let received = wait_for(node, wake, topic, timeout, || {
+            port.receive()
+                .map_err(|e| BusError::transfer(topic, e))
+                .map(|s| s.map(|sample| Received { sample }))
+        })?;
+        let verdict = received.validate().err();
+        if verdict.is_some() {
+            *rejected += 1;
+        }
+        Ok((received, verdict))
+    }
+
     /// Messages dropped by validation so far.
     pub fn rejected(&self) -> u64 {
         self.rejected

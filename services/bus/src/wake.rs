@@ -62,6 +62,14 @@ pub(crate) fn wait_for<T>(
             return Err(BusError::Terminated);
         }
         let slice = (timeout - waited).min(TERMINATION_CHECK);
-        listener.timed_wait(|_| {}, slice).map_err(|e| BusError::transfer(topic, e))?;
+        if let Err(e) = listener.timed_wait(|_| {}, slice) {
+            // A signal interrupts the wait: SIGTERM/SIGINT end it, anything else retries.
+            if node.wait(Duration::ZERO).is_err() {
+                return Err(BusError::Terminated);
+            }
+            if !matches!(e, iceoryx2::port::listener::ListenerWaitError::InterruptSignal) {
+                return Err(BusError::transfer(topic, e));
+            }
+        }
     }
 }

@@ -4,6 +4,7 @@
 pub mod canvas;
 mod font;
 pub mod plots;
+pub mod runner;
 pub mod write;
 
 pub use canvas::{Canvas, Rgb};

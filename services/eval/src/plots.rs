@@ -43,3 +43,56 @@ pub fn scene_plot(scene: &Scene, frame: Option<&Frame>, hfov_deg: f64, robot_rad
     c.text(30, 8, &title, BLACK, 2);
     c
 }
+
+/// Like the paper's Fig. 5: true footprints yellow, perceived cells blue, the 95 % ellipses of
+/// every `every`-th step's mixture, the path, start and goal.
+pub fn trajectory_plot(
+    scene: &Scene,
+    path: &[[f64; 2]],
+    seen: &[u8],
+    grid: Option<&shared_types::GridSpec>,
+    mixtures: &[shared_types::Mixture],
+    rho: f64,
+    every: usize,
+    title: &str,
+) -> Canvas {
+    let mut c = Canvas::new(SIZE, -5.0, 5.0);
+    c.grid(1.0);
+    for o in &scene.obstacles {
+        let rects = o.footprint();
+        let (lo, hi) = o.bounds();
+        c.fill_where(lo, hi, YELLOW, 0.85, |p| rects.iter().any(|r| r.contains(p)));
+    }
+    if let Some(g) = grid {
+        let cs = g.cell_size as f64;
+        for (k, _) in seen.iter().enumerate().filter(|(_, s)| **s == 1) {
+            let (i, j) = (k % g.cells_x as usize, k / g.cells_x as usize);
+            let p = [g.origin[0] as f64 + (i as f64 + 0.5) * cs, g.origin[1] as f64 + (j as f64 + 0.5) * cs];
+            c.dot(p, 1.6, BLUE);
+        }
+    }
+    let tau = gmipc_planner::chi2_2(rho);
+    for m in mixtures.iter().step_by(every.max(1)) {
+        for comp in m.active() {
+            let e = gmipc_planner::Ellipse::from_component(comp, tau, 0.0);
+            let (s, co) = e.theta.sin_cos();
+            let pts: Vec<[f64; 2]> = (0..48)
+                .map(|k| {
+                    let t = k as f64 / 48.0 * std::f64::consts::TAU;
+                    let (x, y) = (e.a * t.cos(), e.b * t.sin());
+                    [e.center[0] + co * x - s * y, e.center[1] + s * x + co * y]
+                })
+                .collect();
+            c.polygon(&pts, PURPLE, 1.0);
+        }
+    }
+    for w in path.windows(2) {
+        c.line(w[0], w[1], BLACK, 2.0);
+    }
+    c.disk(scene.start, 0.2, GREEN);
+    c.label(scene.start, "START", GREEN);
+    c.disk(scene.goal, 0.2, RED);
+    c.label(scene.goal, "GOAL", RED);
+    c.text(30, 8, title, BLACK, 2);
+    c
+}

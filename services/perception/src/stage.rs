@@ -5,7 +5,7 @@ use gpu_kernels::Compute;
 use gpu_kernels::raster::{occupancy_from_counts, rasterize_cpu};
 use rand::SeedableRng;
 use shared_types::config::{Config, PerceptionConfig};
-use shared_types::{CloudHeader, GridSpec, Point, Validate};
+use shared_types::{CloudHeader, GridSpec, OccupancyHeader, Point, Stamp, Validate};
 
 use crate::boxfit::{DetectedBox, fit_box};
 use crate::cluster::Clusterer;
@@ -75,6 +75,28 @@ impl Perception {
     /// y-hat of the last frame (world xy of the points inside the boxes).
     pub fn yhat(&self) -> &[[f32; 2]] {
         &self.yhat
+    }
+
+    /// One message step: the occupancy header (trace and robot carried over from the cloud) and
+    /// the map, from one cloud.
+    pub fn process(
+        &mut self,
+        cloud: &CloudHeader,
+        points: &[Point],
+        header: &mut OccupancyHeader,
+        cells: &mut [u8],
+    ) -> FrameReport {
+        let mut trace = cloud.trace;
+        trace.stamp(Stamp::PerceptionReceive);
+        let report = self.step(cloud, points, cells);
+        *header = OccupancyHeader {
+            trace,
+            robot: cloud.robot,
+            grid: self.grid,
+            boxes: report.boxes.len() as u32,
+            _reserved: 0,
+        };
+        report
     }
 
     /// Turns one cloud into the occupancy map `cells` (one byte per cell of `grid()`). Bad input

@@ -20,7 +20,7 @@ use clarabel::solver::{
 };
 use shared_types::config::{Config, GammaMode, PlannerConfig};
 use shared_types::limits::K_MAX;
-use shared_types::{Component, PlanStatus, RobotState};
+use shared_types::{Command, Component, Mixture, PlanStatus, RobotState, Stamp, Trace};
 
 use crate::ellipse::{Ellipse, chi2_2};
 use crate::gamma::adaptive_gamma;
@@ -246,6 +246,30 @@ impl Planner {
             GammaMode::Fixed => self.cfg.gamma_fixed,
         };
         self.plan_with(x0, goal, &ellipses, gamma)
+    }
+
+    /// One message step: the command for a mixture (trace carried over).
+    pub fn command(&mut self, mixture: &Mixture) -> (Command, Plan) {
+        let mut trace = mixture.trace;
+        trace.stamp(Stamp::PlannerReceive);
+        let plan = self.plan(&mixture.robot, mixture.active());
+        let command = Command {
+            trace,
+            velocity: plan.velocity.map(|v| v as f32),
+            gamma: plan.gamma as f32,
+            status: plan.status as u32,
+            active_components: plan.ellipses as u32,
+            qp_iterations: plan.iterations,
+            solve_ns: plan.solve_ns,
+        };
+        (command, plan)
+    }
+
+    /// The command for a step whose input could not be trusted: stand still.
+    pub fn hold(trace: &Trace) -> Command {
+        let mut trace = *trace;
+        trace.stamp(Stamp::PlannerReceive);
+        Command { trace, status: PlanStatus::Hold as u32, ..Default::default() }
     }
 
     /// One control step with explicit ellipses and gamma.

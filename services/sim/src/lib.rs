@@ -5,6 +5,7 @@
 pub mod camera;
 pub mod furniture;
 pub mod geometry;
+pub mod record;
 pub mod robot;
 pub mod scene;
 pub mod scene_file;

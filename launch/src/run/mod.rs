@@ -1,0 +1,305 @@
+//! `gmipc run`: the four stages as separate processes on one iceoryx2 bus.
+
+mod children;
+mod latency;
+mod pipeline;
+mod recorder;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use gmipc_eval::plots::trajectory_plot;
+use gmipc_eval::write::{atomic_write, write_json};
+use gmipc_sim::record::TrialResult;
+use gmipc_sim::{Scenario, Scene};
+use serde_json::json;
+
+use crate::Failure;
+use children::{Stage, stop_all};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario: chair, sofa, multi-sofa or mixed.
+    #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
+    scenario: Option<Scenario>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A scene file (TOML, obstacles box by box) instead of a scenario.
+    #[arg(long, value_name = "FILE.toml")]
+    scene: Option<PathBuf>,
+    /// Mixture provider: em (EM over the map), oracle (ground truth: an upper bound).
+    #[arg(long, default_value = "em", value_name = "em|oracle|MODEL_FILE")]
+    ipc: String,
+    /// Pipeline config (camera, robot, grid, planner, ...).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Which program runs each stage (default: launch/pipeline.toml, built in).
+    #[arg(long, value_name = "FILE")]
+    pipeline: Option<PathBuf>,
+    /// Replace one stage's command, e.g. --stage perception=./my-perception.
+    #[arg(long = "stage", value_name = "NAME=COMMAND")]
+    stages: Vec<String>,
+    /// Step at 1/dt wall clock; a late or missing command makes the robot hold still.
+    #[arg(long)]
+    realtime: bool,
+    /// Steps before the trial counts as a timeout (default: run.max_steps, 500).
+    #[arg(long)]
+    steps: Option<u32>,
+    /// Output directory: summary.json, steps.csv, pids.json, trajectory.png, logs/.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+fn catch_signals() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> Failure + '_ {
+    move |e| Failure::runtime(format!("cannot write {}: {e}", path.display()))
+}
+
+pub fn run(args: Args) -> Result<(), Failure> {
+    let mut config = crate::scene_cmd::load_config(&args.config)?;
+    if let Some(s) = args.steps {
+        config.run.max_steps = s;
+        config.validate().map_err(|e| Failure::input(format!("--steps: {e}")))?;
+    }
+    let scene = match (&args.scene, args.scenario) {
+        (Some(f), _) => Scene::load(f).map_err(|e| Failure::input(e.to_string()))?,
+        (None, Some(s)) => Scene::generate(s, args.seed),
+        (None, None) => return Err(Failure::input("give --scenario or --scene")),
+    };
+    let provider = match args.ipc.as_str() {
+        "em" | "oracle" => args.ipc.clone(),
+        other if Path::new(other).exists() => {
+            return Err(Failure::input(format!(
+                "--ipc {other}: learned models are served once GM-IPC training lands; use em or oracle"
+            )));
+        }
+        other => return Err(Failure::input(format!("--ipc {other:?}: expected em, oracle or a model file"))),
+    };
+    let stages =
+        pipeline::load(args.pipeline.as_deref(), &args.stages).map_err(|e| Failure::input(e.to_string()))?;
+    let logs = args.out.join("logs");
+    std::fs::create_dir_all(&logs)
+        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", logs.display())))?;
+    let config_path = args.out.join("config.toml");
+    atomic_write(&config_path, config.to_toml().as_bytes()).map_err(io(&config_path))?;
+    for stale in ["summary.json", "steps.csv", "sim.json", "pids.json", "trajectory.png"] {
+        let _ = std::fs::remove_file(args.out.join(stale));
+    }
+
+    catch_signals();
+    let run_id = format!("run-{}-{}", std::process::id(), shared_types::monotonic_ns() % 1_000_000_000);
+    let common =
+        vec!["--run-id".to_owned(), run_id.clone(), "--config".to_owned(), config_path.display().to_string()];
+    let stage_args = |name: &str| -> Vec<String> {
+        let mut a = common.clone();
+        match name {
+            "ipc" => a.extend(["--provider".to_owned(), provider.clone()]),
+            "sim" => {
+                match &args.scene {
+                    Some(f) => a.extend(["--scene".to_owned(), f.display().to_string()]),
+                    None => a.extend([
+                        "--scenario".to_owned(),
+                        scene.scenario.clone(),
+                        "--seed".to_owned(),
+                        args.seed.to_string(),
+                    ]),
+                }
+                a.extend([
+                    "--trial".to_owned(),
+                    scene.seed.to_string(),
+                    "--out".to_owned(),
+                    args.out.display().to_string(),
+                ]);
+                a.extend(["--steps".to_owned(), config.run.max_steps.to_string()]);
+                if args.realtime {
+                    a.push("--realtime".to_owned());
+                }
+            }
+            _ => {}
+        }
+        a
+    };
+
+    // Downstream first, so every subscriber exists before the sim publishes step 0.
+    let mut running: Vec<Stage> = Vec::new();
+    let mut adapter = String::from("unknown");
+    let start_stage = |name: &str, running: &mut Vec<Stage>| -> Result<Vec<String>, Failure> {
+        let cmd = &stages[name];
+        let argv = [&cmd[1..], &stage_args(name)[..]].concat();
+        running
+            .push(Stage::spawn(name, &pipeline::resolve(&cmd[0]), &argv, &logs).map_err(Failure::runtime)?);
+        let stage = running.last_mut().expect("just pushed");
+        stage
+            .wait_line("ready", Duration::from_secs(30))
+            .map_err(|e| Failure::runtime(format!("{e}{}", format_tail(&stage.tail()))))
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut recorder = None;
+    let started = (|| {
+        for name in ["planner", "ipc", "perception"] {
+            let lines = start_stage(name, &mut running)?;
+            if let Some(l) = lines.iter().find_map(|l| l.strip_prefix("adapter ")) {
+                adapter = l.to_owned();
+            }
+        }
+        let (tx, rx) = std::sync::mpsc::channel();
+        recorder = Some(recorder::start(run_id.clone(), stop.clone(), tx));
+        rx.recv().map_err(|_| Failure::runtime("recorder thread died"))?.map_err(Failure::runtime)?;
+        start_stage("sim", &mut running)?;
+        Ok::<_, Failure>(())
+    })();
+    if let Err(f) = started {
+        stop_all(&mut running, Duration::from_millis(1500));
+        stop.store(true, Ordering::Relaxed);
+        return Err(f);
+    }
+    let pids: serde_json::Map<String, serde_json::Value> =
+        running.iter().map(|s| (s.name.clone(), json!(s.pid()))).collect();
+    let pids_path = args.out.join("pids.json");
+    write_json(&pids_path, &pids).map_err(io(&pids_path))?;
+    println!(
+        "gmipc run {run_id}: {} seed {}, ipc {}, {} (compute: {adapter})",
+        scene.scenario,
+        scene.seed,
+        provider,
+        if args.realtime { "real time" } else { "lockstep" }
+    );
+
+    // Watch the stages: the sim ends the run; any other exit is a failure.
+    let began = Instant::now();
+    let outcome = loop {
+        if INTERRUPTED.load(Ordering::SeqCst) {
+            break Err(Failure { message: "interrupted: every stage was stopped".into(), code: 130 });
+        }
+        let mut done = None;
+        for s in running.iter_mut() {
+            if let Some(status) = s.poll() {
+                let ok = s.name == "sim" && status.success();
+                done = Some(if ok {
+                    Ok(())
+                } else {
+                    Err(Failure::runtime(format!(
+                        "stage {} died ({status}){}",
+                        s.name,
+                        format_tail(&s.tail())
+                    )))
+                });
+                break;
+            }
+        }
+        if let Some(d) = done {
+            break d;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    stop_all(&mut running, Duration::from_millis(1500));
+    stop.store(true, Ordering::Relaxed);
+    let recording = recorder.and_then(|r| r.join().ok()).unwrap_or_default();
+    outcome?;
+
+    let steps_path = args.out.join("steps.csv");
+    let csv = std::fs::read_to_string(&steps_path)
+        .map_err(|e| Failure::runtime(format!("the sim wrote no {}: {e}", steps_path.display())))?;
+    let sim_path = args.out.join("sim.json");
+    let result: TrialResult = std::fs::read(&sim_path)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .ok_or_else(|| Failure::runtime(format!("the sim wrote no readable {}", sim_path.display())))?;
+    let stamps = latency::parse_stamps(&csv);
+    let table = latency::table(&stamps, !args.realtime);
+    let stat = |name: &str| {
+        table.iter().find(|r| r.name == name).map(|r| latency::stats(&r.values)).unwrap_or_default()
+    };
+    let summary = json!({
+        "scenario": scene.scenario,
+        "seed": scene.seed,
+        "ipc": if provider == "oracle" { "oracle (ground truth: upper bound)".to_owned() } else { provider.clone() },
+        "success": result.success,
+        "collided": result.collided,
+        "status": result.status,
+        "steps": result.steps,
+        "path_length_m": result.path_length_m,
+        "path_efficiency": result.path_efficiency,
+        "fallback_steps": result.fallback_steps,
+        "missed_commands": result.missed_commands,
+        "compute_adapter": adapter,
+        "mode": if args.realtime { "realtime" } else { "lockstep" },
+        "run_id": run_id,
+        "wall_s": began.elapsed().as_secs_f64(),
+        "latency_ms": {
+            "sim": stat("sim"), "perception": stat("perception"), "ipc": stat("ipc"),
+            "planner": stat("planner"), "end_to_end": stat("end_to_end"),
+        },
+        "hop_latency_ms": {
+            "sim_to_perception": stat("hop sim->perception"), "perception_to_ipc": stat("hop perception->ipc"),
+            "ipc_to_planner": stat("hop ipc->planner"), "planner_to_sim": stat("hop planner->sim"),
+        },
+    });
+    let summary_path = args.out.join("summary.json");
+    write_json(&summary_path, &summary).map_err(io(&summary_path))?;
+
+    let mut path: Vec<[f64; 2]> = csv
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some([f.get(1)?.parse().ok()?, f.get(2)?.parse().ok()?])
+        })
+        .collect();
+    path.push(result.final_position);
+    let title = format!(
+        "{} SEED {} IPC {} {}",
+        scene.scenario.to_uppercase(),
+        scene.seed,
+        provider.to_uppercase(),
+        result.status.to_uppercase()
+    );
+    let png = args.out.join("trajectory.png");
+    trajectory_plot(
+        &scene,
+        &path,
+        &recording.seen,
+        recording.grid.as_ref(),
+        &recording.mixtures,
+        config.ipc.rho,
+        15,
+        &title,
+    )
+    .save(&png)
+    .map_err(Failure::runtime)?;
+
+    println!(
+        "{}: {} steps, path {:.2} m (efficiency {:.3}), {} fallback steps, {} missed commands",
+        result.status,
+        result.steps,
+        result.path_length_m,
+        result.path_efficiency,
+        result.fallback_steps,
+        result.missed_commands
+    );
+    latency::print(&table);
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+fn format_tail(lines: &[String]) -> String {
+    if lines.is_empty() {
+        return String::new();
+    }
+    format!("; last lines of its stderr:\n  {}", lines.join("\n  "))
+}

@@ -1,0 +1,64 @@
+//! The in-process trial runner: the four stage cores called step for step exactly as the four
+//! processes call them, without a bus. Data generation and evaluation use it for speed; a test
+//! checks that the processes produce the same trajectory.
+
+use gmipc_ipc::{Provider, ProviderKind};
+use gmipc_perception::Perception;
+use gmipc_planner::Planner;
+use gmipc_sim::record::{StepRow, TrialResult};
+use gmipc_sim::{Scene, Simulator, TrialStatus};
+use gpu_kernels::Compute;
+use shared_types::config::Config;
+use shared_types::{Mixture, OccupancyHeader, Stamp};
+
+/// One trial's record.
+pub struct Trial {
+    pub rows: Vec<StepRow>,
+    pub result: TrialResult,
+    /// The mixture of every step.
+    pub mixtures: Vec<Mixture>,
+    /// Cells occupied in any step's map.
+    pub seen: Vec<u8>,
+}
+
+pub fn run_trial(
+    scene: Scene,
+    config: &Config,
+    provider: ProviderKind,
+    compute: Compute,
+    trial: u64,
+) -> Trial {
+    let mut sim = Simulator::new(scene.clone(), config, trial);
+    let mut perception = Perception::new(config, compute);
+    let mut provider = Provider::new(provider, config);
+    let mut planner = Planner::new(config);
+    let grid = perception.grid();
+    let mut cells = vec![0u8; grid.len()];
+    let mut seen = vec![0u8; grid.len()];
+    let mut header = OccupancyHeader::default();
+    let (mut rows, mut mixtures) = (Vec::new(), Vec::new());
+    while sim.status() == TrialStatus::Running {
+        sim.observe();
+        let mut cloud = sim.cloud_header();
+        cloud.trace.stamp(Stamp::SimPublish);
+        perception.process(&cloud, sim.cloud(), &mut header, &mut cells);
+        let truth_header = sim.truth_header();
+        let truth = provider.kind().needs_truth().then_some((&truth_header, sim.truth_points()));
+        let mixture = provider.mixture(&header, &cells, truth);
+        let (command, _) = planner.command(&mixture);
+        for (s, &c) in seen.iter_mut().zip(&cells) {
+            *s |= c;
+        }
+        rows.push(StepRow {
+            seq: sim.step(),
+            position: sim.robot().position,
+            heading: sim.robot().heading,
+            command,
+            missed: false,
+        });
+        mixtures.push(mixture);
+        sim.apply([command.velocity[0] as f64, command.velocity[1] as f64]);
+    }
+    let result = TrialResult::new(&scene, sim.status(), &rows, sim.path_length(), sim.robot().position);
+    Trial { rows, result, mixtures, seen }
+}

@@ -1,0 +1,148 @@
+//! Mixture providers. `em`: EM over the occupied cells of the map (what perception saw),
+//! each component scaled to cover its cells. `oracle`: the same over the visible true
+//! footprint V_t; it uses ground truth, so it is an upper bound, never a method.
+
+use core::fmt;
+use core::str::FromStr;
+
+use gmipc_planner::chi2_2;
+use shared_types::config::Config;
+use shared_types::limits::K_MAX;
+use shared_types::{Component, Mixture, OccupancyHeader, Point2, Stamp, TruthHeader};
+
+use crate::em::{Gaussian, cover, fit};
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ProviderKind {
+    Em,
+    /// Uses ground truth: an upper bound.
+    Oracle,
+}
+
+impl ProviderKind {
+    pub fn needs_truth(&self) -> bool {
+        matches!(self, ProviderKind::Oracle)
+    }
+
+    pub fn label(&self) -> &'static str {
+        match self {
+            ProviderKind::Em => "em",
+            ProviderKind::Oracle => "oracle (ground truth: upper bound)",
+        }
+    }
+}
+
+impl fmt::Display for ProviderKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            ProviderKind::Em => "em",
+            ProviderKind::Oracle => "oracle",
+        })
+    }
+}
+
+impl FromStr for ProviderKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "em" => Ok(ProviderKind::Em),
+            "oracle" => Ok(ProviderKind::Oracle),
+            other => Err(format!("unknown mixture provider {other:?}: expected em or oracle")),
+        }
+    }
+}
+
+/// Components of the EM baseline over the map.
+const EM_COMPONENTS: usize = 4;
+/// Oracle components per visible obstacle (an L-sofa is two wings).
+const ORACLE_PER_OBSTACLE: usize = 2;
+/// Oracle fits at most this many footprint samples (evenly strided).
+const ORACLE_MAX_POINTS: usize = 3000;
+const EM_ITERATIONS: usize = 40;
+
+pub struct Provider {
+    kind: ProviderKind,
+    tau: f64,
+    cell: f64,
+    spacing: f64,
+    points: Vec<[f64; 2]>,
+}
+
+impl Provider {
+    pub fn new(kind: ProviderKind, config: &Config) -> Self {
+        Self {
+            kind,
+            tau: chi2_2(config.ipc.rho),
+            cell: config.grid.spec().cell_size as f64,
+            spacing: config.truth.sample_spacing,
+            points: Vec::new(),
+        }
+    }
+
+    pub fn kind(&self) -> &ProviderKind {
+        &self.kind
+    }
+
+    /// The mixture for one map (and, for the oracle, the truth of the same step). The trace and
+    /// robot state are carried over from the map; the caller stamps the publish time.
+    pub fn mixture(
+        &mut self,
+        header: &OccupancyHeader,
+        cells: &[u8],
+        truth: Option<(&TruthHeader, &[Point2])>,
+    ) -> Mixture {
+        let mut m = Mixture { trace: header.trace, robot: header.robot, ..Default::default() };
+        m.trace.stamp(Stamp::IpcReceive);
+        self.points.clear();
+        let (comps, weight_of): (Vec<Gaussian>, fn(&Gaussian) -> f64) = match (&self.kind, truth) {
+            (ProviderKind::Em, _) => {
+                let g = &header.grid;
+                let cs = g.cell_size as f64;
+                for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
+                    let (i, j) = (idx % g.cells_x as usize, idx / g.cells_x as usize);
+                    self.points.push([
+                        g.origin[0] as f64 + (i as f64 + 0.5) * cs,
+                        g.origin[1] as f64 + (j as f64 + 0.5) * cs,
+                    ]);
+                }
+                let mut comps = fit(&self.points, EM_COMPONENTS, self.cell * self.cell / 4.0, EM_ITERATIONS);
+                // A cell's centre stands for the whole cell: cover its corners too.
+                add_corners(&mut self.points, self.cell);
+                cover(&mut comps, &self.points, self.tau);
+                // Confidence grows with the cells that support a component.
+                (comps, |g| (g.support as f64 / 20.0).clamp(0.3, 1.0))
+            }
+            (ProviderKind::Oracle, Some((t, pts))) => {
+                let stride = pts.len().div_ceil(ORACLE_MAX_POINTS).max(1);
+                self.points.extend(pts.iter().step_by(stride).map(|p| [p.x as f64, p.y as f64]));
+                let k = (t.visible_obstacles as usize * ORACLE_PER_OBSTACLE).clamp(1, K_MAX);
+                let mut comps = fit(&self.points, k, self.spacing * self.spacing, EM_ITERATIONS);
+                // Samples stand for lattice cells; with a stride, for the gaps between them.
+                add_corners(&mut self.points, self.spacing * stride as f64);
+                cover(&mut comps, &self.points, self.tau);
+                (comps, |_| 1.0)
+            }
+            (ProviderKind::Oracle, None) => (Vec::new(), |_| 1.0),
+        };
+        for (slot, g) in m.components.iter_mut().zip(&comps) {
+            *slot = Component {
+                mean: g.mean.map(|v| v as f32),
+                cov: g.cov.map(|v| v as f32),
+                weight: weight_of(g) as f32,
+            };
+        }
+        m.count = comps.len().min(K_MAX) as u32;
+        m
+    }
+}
+
+/// Adds the corners of each point's `cell`-sized square, so covering them covers the squares.
+fn add_corners(points: &mut Vec<[f64; 2]>, cell: f64) {
+    let h = cell / 2.0;
+    for i in 0..points.len() {
+        let p = points[i];
+        for (dx, dy) in [(-h, -h), (h, -h), (-h, h), (h, h)] {
+            points.push([p[0] + dx, p[1] + dy]);
+        }
+    }
+}
