@@ -250,6 +250,12 @@ pub struct PlannerConfig {
     /// the goal itself, so it does not stall in front of concave obstacle sets; 0 turns the
     /// guide off (pure goal tracking, as printed in the paper).
     pub guide_lookahead: f64,
+    /// Ellipses of the last this many steps stay barriers (in the world frame) after they left
+    /// the camera's view, unless a current ellipse covers their centre; 0 = memoryless, as in
+    /// the paper.
+    pub memory_steps: u32,
+    /// Barrier slots in the QP: the nearest ellipses, current and remembered, up to this many.
+    pub max_barriers: u32,
 }
 
 impl Default for PlannerConfig {
@@ -272,6 +278,8 @@ impl Default for PlannerConfig {
             rho_max: 1.0,
             distance_epsilon: 0.1,
             guide_lookahead: 1.2,
+            memory_steps: 15,
+            max_barriers: 12,
         }
     }
 }
@@ -464,6 +472,8 @@ impl Config {
         }
         in_range("planner.distance_epsilon", p.distance_epsilon, 1e-6, 10.0)?;
         in_range("planner.guide_lookahead", p.guide_lookahead, 0.0, 20.0)?;
+        in_range_u("planner.memory_steps", p.memory_steps as u64, 0, 1000)?;
+        in_range_u("planner.max_barriers", p.max_barriers as u64, 1, 64)?;
 
         let g = &self.grid;
         in_range_u("grid.cells", g.cells as u64, MIN_GRID_CELLS as u64, MAX_GRID_CELLS as u64)?;

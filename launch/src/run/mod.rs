@@ -284,11 +284,11 @@ pub fn run(args: Args) -> Result<(), Failure> {
     .map_err(Failure::runtime)?;
 
     println!(
-        "{}: {} steps, path {:.2} m (efficiency {:.3}), {} fallback steps, {} missed commands",
+        "{}: {} steps, path {:.2} m (efficiency {}), {} fallback steps, {} missed commands",
         result.status,
         result.steps,
         result.path_length_m,
-        result.path_efficiency,
+        result.path_efficiency.map_or("-".to_owned(), |e| format!("{e:.3}")),
         result.fallback_steps,
         result.missed_commands
     );

@@ -8,9 +8,10 @@
 //!               h(x_{k+1}) - (1 - gamma) h(x_k) + s_(k+1,i) >= 0     (N M)
 //!               s >= 0                                              (N M)
 //!   SOC         |u_k| <= v_max                                      (3 each, N)
-//! M = K_MAX ellipse slots always exist; an unused slot has zero coefficients, so the pattern
+//! M = planner.max_barriers slots always exist; an unused slot has zero coefficients, so the pattern
 //! never changes and clarabel's data is updated in place between iterations and steps.
 
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
@@ -19,7 +20,6 @@ use clarabel::solver::{
     SolverStatus, SupportedConeT, ZeroConeT,
 };
 use shared_types::config::{Config, GammaMode, PlannerConfig};
-use shared_types::limits::K_MAX;
 use shared_types::{Command, Component, Mixture, PlanStatus, RobotState, Stamp, Trace};
 
 use crate::ellipse::{Ellipse, chi2_2};
@@ -78,6 +78,10 @@ pub struct Planner {
     previous: Option<Vec<[f64; 2]>>,
     fallbacks: u64,
     guide: Guide,
+    /// Barrier slots M.
+    m: usize,
+    /// The ellipses of recent steps, newest last.
+    memory: VecDeque<Vec<Ellipse>>,
 }
 
 /// A 10 cm guide grid over the 10 m arena.
@@ -99,7 +103,7 @@ impl Planner {
     pub fn new(config: &Config) -> Self {
         let cfg = config.planner.clone();
         let n = cfg.horizon as usize;
-        let m = K_MAX;
+        let m = cfg.max_barriers as usize;
         let (nu, nx) = (2 * n, 2 * n);
         let vars = nu + nx + n * m;
         let u = |k: usize, d: usize| 2 * k + d;
@@ -218,6 +222,8 @@ impl Planner {
             previous: None,
             fallbacks: 0,
             guide: Guide::new(cfg_guide_cells()),
+            m,
+            memory: VecDeque::new(),
         }
     }
 
@@ -240,7 +246,22 @@ impl Planner {
     pub fn plan(&mut self, robot: &RobotState, components: &[Component]) -> Plan {
         let x0 = robot.position.map(|v| v as f64);
         let goal = robot.goal.map(|v| v as f64);
-        let ellipses = self.ellipses(components);
+        let current = self.ellipses(components);
+        let mut ellipses = current.clone();
+        // Remembered ellipses whose centre no current ellipse covers: obstacles out of view.
+        for past in self.memory.iter().rev() {
+            for e in past {
+                if !current.iter().any(|c| c.contains(e.center)) {
+                    ellipses.push(*e);
+                }
+            }
+        }
+        if self.cfg.memory_steps > 0 {
+            self.memory.push_back(current);
+            while self.memory.len() > self.cfg.memory_steps as usize {
+                self.memory.pop_front();
+            }
+        }
         let gamma = match self.cfg.gamma_mode {
             GammaMode::Adaptive => adaptive_gamma(x0, &ellipses, &self.cfg),
             GammaMode::Fixed => self.cfg.gamma_fixed,
@@ -291,6 +312,7 @@ impl Planner {
             return self.fall_back(plan, start, "non-finite robot state or gamma".into());
         }
         // The M closest ellipses within reach of the horizon; the rest cannot matter yet.
+        let m = self.m;
         let reach = self.vmax * self.dt * self.n as f64 + 1.0;
         let mut chosen: Vec<(f64, Ellipse)> = ellipses
             .iter()
@@ -298,7 +320,7 @@ impl Planner {
             .filter(|(d, _)| *d <= reach)
             .collect();
         chosen.sort_by(|a, b| a.0.total_cmp(&b.0));
-        chosen.truncate(K_MAX);
+        chosen.truncate(m);
         let chosen: Vec<Ellipse> = chosen.into_iter().map(|(_, e)| e).collect();
         plan.ellipses = chosen.len();
 
@@ -331,7 +353,7 @@ impl Planner {
         let z = &self.solver.solution.x;
         let slack0 = 4 * self.n;
         plan.max_slack = (0..self.n)
-            .flat_map(|k| (0..chosen.len()).map(move |i| slack0 + k * K_MAX + i))
+            .flat_map(|k| (0..chosen.len()).map(move |i| slack0 + k * m + i))
             .map(|i| z[i])
             .fold(0.0, f64::max);
         if plan.max_slack > self.cfg.slack_bound {
@@ -388,8 +410,8 @@ impl Planner {
     fn linearise(&mut self, x0: [f64; 2], guess: &[[f64; 2]], ellipses: &[Ellipse], gamma: f64) {
         let keep = 1.0 - gamma;
         for k in 0..self.n {
-            for i in 0..K_MAX {
-                let slot = k * K_MAX + i;
+            for i in 0..self.m {
+                let slot = k * self.m + i;
                 let row = self.rows[slot];
                 let r = self.barrier_row0 + slot;
                 let Some(e) = ellipses.get(i) else {

@@ -130,7 +130,7 @@ fn commands_are_finite_and_bounded_for_odd_mixtures() {
         let plan = planner.plan(&robot, &comps);
         assert!(plan.velocity.iter().all(|v| v.is_finite()));
         assert!(plan.velocity[0].hypot(plan.velocity[1]) <= config.robot.max_speed + 1e-9);
-        assert!(plan.ellipses <= shared_types::limits::K_MAX);
+        assert!(plan.ellipses <= config.planner.max_barriers as usize);
         if plan.status != PlanStatus::Fallback {
             assert!(plan.gamma >= config.planner.gamma_min && plan.gamma <= config.planner.gamma_max);
         }
@@ -159,4 +159,22 @@ fn the_guide_leads_out_of_a_concave_trap() {
     let run = drive([0.0, -1.0], [0.0, 3.0], &cup, 500, 0.25);
     assert!(run.reached, "stuck at {:?}", run.path.last());
     assert!(run.min_h >= -H_TOL, "min h {}", run.min_h);
+}
+
+#[test]
+fn an_obstacle_that_left_the_view_stays_a_barrier_for_memory_steps() {
+    let config = Config::default();
+    let mut planner = Planner::new(&config);
+    let robot = RobotState { position: [0.0, -1.0], goal: [0.0, 3.0], radius: 0.2, ..Default::default() };
+    let seen = [Component { mean: [0.0, 0.0], cov: [0.05, 0.0, 0.05], weight: 1.0 }];
+    assert_eq!(planner.plan(&robot, &seen).ellipses, 1);
+    for _ in 0..config.planner.memory_steps {
+        assert_eq!(planner.plan(&robot, &[]).ellipses, 1, "remembered");
+    }
+    assert_eq!(planner.plan(&robot, &[]).ellipses, 0, "forgotten after memory_steps");
+    // A current ellipse over the remembered centre replaces it instead of doubling it.
+    let mut planner = Planner::new(&config);
+    planner.plan(&robot, &seen);
+    let moved = [Component { mean: [0.05, 0.0], cov: [0.06, 0.0, 0.06], weight: 1.0 }];
+    assert_eq!(planner.plan(&robot, &moved).ellipses, 1);
 }

@@ -81,8 +81,9 @@ pub struct TrialResult {
     pub collided: bool,
     pub steps: u64,
     pub path_length_m: f64,
-    /// Straight-line start-goal distance over the path length (0 when it did not move).
-    pub path_efficiency: f64,
+    /// Straight-line start-goal distance over the path length; only for a trial that reached
+    /// the goal (null otherwise).
+    pub path_efficiency: Option<f64>,
     pub fallback_steps: u64,
     pub missed_commands: u64,
     pub final_position: [f64; 2],
@@ -105,7 +106,7 @@ impl TrialResult {
             collided: status == TrialStatus::Collided,
             steps: rows.len() as u64,
             path_length_m: path,
-            path_efficiency: if path > 0.0 { straight / path } else { 0.0 },
+            path_efficiency: (status == TrialStatus::Reached && path > 0.0).then(|| straight / path),
             fallback_steps: rows.iter().filter(|r| r.command.status == PlanStatus::Fallback as u32).count()
                 as u64,
             missed_commands: rows.iter().filter(|r| r.missed).count() as u64,
