@@ -2,6 +2,7 @@
 //! and the paper's tables).
 
 pub mod canvas;
+pub mod datagen;
 mod font;
 pub mod plots;
 pub mod runner;

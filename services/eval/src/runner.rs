@@ -9,7 +9,7 @@ use gmipc_sim::record::{StepRow, TrialResult};
 use gmipc_sim::{Scene, Simulator, TrialStatus};
 use gpu_kernels::Compute;
 use shared_types::config::Config;
-use shared_types::{Mixture, OccupancyHeader, Stamp};
+use shared_types::{Mixture, OccupancyHeader, Point2, Stamp, TruthHeader};
 
 /// One trial's record.
 pub struct Trial {
@@ -21,12 +21,30 @@ pub struct Trial {
     pub seen: Vec<u8>,
 }
 
-pub fn run_trial(
+/// What one step saw, for callers that record training data or metrics.
+pub struct StepView<'a> {
+    pub seq: u64,
+    pub map: &'a OccupancyHeader,
+    pub cells: &'a [u8],
+    pub truth: &'a TruthHeader,
+    pub truth_points: &'a [Point2],
+    pub mixture: &'a Mixture,
+}
+
+pub fn run_trial(scene: Scene, config: &Config, provider: ProviderKind, compute: Compute, trial: u64) -> Trial {
+    run_trial_with(scene, config, provider, compute, trial, |_, u| u, |_, _| {})
+}
+
+/// `run_trial` with hooks: `perturb(seq, command)` gives the velocity actually applied (the
+/// data-collection controller adds exploration noise there), `on_step` sees each step.
+pub fn run_trial_with(
     scene: Scene,
     config: &Config,
     provider: ProviderKind,
     compute: Compute,
     trial: u64,
+    mut perturb: impl FnMut(u64, [f64; 2]) -> [f64; 2],
+    mut on_step: impl FnMut(&Simulator, StepView<'_>),
 ) -> Trial {
     let mut sim = Simulator::new(scene.clone(), config, trial);
     let mut perception = Perception::new(config, compute);
@@ -46,6 +64,17 @@ pub fn run_trial(
         let truth = provider.kind().needs_truth().then_some((&truth_header, sim.truth_points()));
         let mixture = provider.mixture(&header, &cells, truth);
         let (command, _) = planner.command(&mixture);
+        on_step(
+            &sim,
+            StepView {
+                seq: sim.step(),
+                map: &header,
+                cells: &cells,
+                truth: &truth_header,
+                truth_points: sim.truth_points(),
+                mixture: &mixture,
+            },
+        );
         for (s, &c) in seen.iter_mut().zip(&cells) {
             *s |= c;
         }
@@ -57,7 +86,8 @@ pub fn run_trial(
             missed: false,
         });
         mixtures.push(mixture);
-        sim.apply([command.velocity[0] as f64, command.velocity[1] as f64]);
+        let u = perturb(sim.step(), [command.velocity[0] as f64, command.velocity[1] as f64]);
+        sim.apply(u);
     }
     let result = TrialResult::new(&scene, sim.status(), &rows, sim.path_length(), sim.robot().position);
     Trial { rows, result, mixtures, seen }

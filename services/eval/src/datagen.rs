@@ -1,0 +1,63 @@
+//! Training data: randomised trials driven by a fixed data-collection controller, the MPC-CBF
+//! planner on oracle ellipses with Gaussian exploration noise on every command, recording what
+//! training needs (gmipc_ipc::dataset documents the format).
+//!
+//! Seeds: a split's trials use consecutive scene seeds from its base; train from `seed`,
+//! validation from `seed + 1_000_000`, test from `seed + 2_000_000`. Evaluation (issue
+//! "Reproduce") uses seeds from 9_000_000 on, so evaluation never sees a training scene.
+
+use std::ops::Range;
+
+use gmipc_ipc::ProviderKind;
+use gmipc_ipc::dataset::Split;
+use gmipc_sim::{Scenario, Scene};
+use gpu_kernels::Compute;
+use rand::Rng;
+use shared_types::config::Config;
+
+use crate::runner::run_trial_with;
+
+pub const VALIDATION_OFFSET: u64 = 1_000_000;
+pub const TEST_OFFSET: u64 = 2_000_000;
+pub const EVALUATION_BASE: u64 = 9_000_000;
+/// Exploration noise: standard deviation of each command component (m/s).
+pub const EXPLORATION_STD: f64 = 0.08;
+/// Every this many steps is recorded (neighbouring steps are nearly the same sample).
+pub const STRIDE: u64 = 2;
+
+fn gauss(rng: &mut impl Rng) -> f64 {
+    let (u1, u2): (f64, f64) = (rng.random(), rng.random());
+    (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The trials of `seeds` in `scenario`, recorded into one split. `progress(done, steps)` is
+/// called after each trial.
+pub fn generate(scenario: Scenario, seeds: Range<u64>, config: &Config, mut progress: impl FnMut(usize, usize)) -> Split {
+    let grid = config.grid.spec();
+    let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
+    for (done, seed) in seeds.enumerate() {
+        let scene = Scene::generate(scenario, seed);
+        let mut rng = gmipc_sim::rng_for(seed, 7, 0);
+        let mut trial_index = None;
+        let compute = Compute::new(shared_types::config::ComputePolicy::Cpu).expect("the CPU reference always exists");
+        run_trial_with(
+            scene,
+            config,
+            ProviderKind::Oracle,
+            compute,
+            seed,
+            |_, u| [u[0] + EXPLORATION_STD * gauss(&mut rng), u[1] + EXPLORATION_STD * gauss(&mut rng)],
+            |sim, step| {
+                let t = *trial_index.get_or_insert_with(|| split.push_trial(seed, sim.truth().free_cells()));
+                if step.seq % STRIDE != 0 || step.truth_points.is_empty() {
+                    return;
+                }
+                let r = &step.map.robot;
+                let state = [r.position[0], r.position[1], r.velocity[0], r.velocity[1], r.goal[0], r.goal[1], r.heading];
+                split.push_step(t, step.cells, state, step.truth_points.iter().map(|p| [p.x, p.y]));
+            },
+        );
+        progress(done + 1, split.steps());
+    }
+    split
+}

@@ -1,0 +1,275 @@
+//! The training data on disk: one safetensors file per split (readable from Python with the
+//! `safetensors` package, or by any tool that reads its 8-byte-length + JSON header + raw data
+//! layout) and a manifest.json beside them.
+//!
+//! Tensors of a split (N steps, T trials, H x W grid):
+//!   maps          U8  [N, H, W/8] occupancy map of each step, bit-packed along rows, most
+//!                                 significant bit first (numpy.unpackbits(maps, axis=2))
+//!   states        F32 [N, 7]      robot x, y, vx, vy, goal x, goal y, heading
+//!   step_trial    I64 [N]         index of the step's trial (row of `free` and `trial_seeds`)
+//!   truth_offsets I64 [N + 1]     V_t of step n is truth_points[truth_offsets[n]..truth_offsets[n+1]]
+//!   truth_points  F32 [P, 2]      ground-truth footprint samples V_t, all steps back to back
+//!   free          U8  [T, H, W/8] Omega_neg of each trial's scene (1 = certainly free), packed alike
+//!   trial_seeds   I64 [T]         scene seed of each trial
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+/// One split in memory.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Split {
+    pub height: usize,
+    /// A multiple of 8.
+    pub width: usize,
+    /// Bit-packed maps, `cells() / 8` bytes each.
+    pub maps: Vec<u8>,
+    pub states: Vec<[f32; 7]>,
+    pub step_trial: Vec<i64>,
+    pub truth_offsets: Vec<i64>,
+    pub truth_points: Vec<[f32; 2]>,
+    /// Bit-packed free cells, one map per trial.
+    pub free: Vec<u8>,
+    pub trial_seeds: Vec<i64>,
+}
+
+/// 0/1 bytes to bits, most significant first.
+pub fn pack(cells: &[u8], out: &mut Vec<u8>) {
+    for chunk in cells.chunks(8) {
+        out.push(chunk.iter().enumerate().fold(0u8, |b, (i, &c)| b | (u8::from(c != 0) << (7 - i))));
+    }
+}
+
+/// Bits back to 0/1 bytes.
+pub fn unpack(bits: &[u8], out: &mut [u8]) {
+    for (i, c) in out.iter_mut().enumerate() {
+        *c = (bits[i / 8] >> (7 - i % 8)) & 1;
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub scenario: String,
+    pub grid_cells: u32,
+    pub config_hash: String,
+    /// Split name to (first seed, trials, steps).
+    pub splits: BTreeMap<String, SplitInfo>,
+    pub controller: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitInfo {
+    pub seeds: [u64; 2],
+    pub trials: usize,
+    pub steps: usize,
+    pub truth_points: usize,
+}
+
+pub const FORMAT: &str = "gmipc-dataset-1";
+
+impl Split {
+    pub fn new(height: usize, width: usize) -> Self {
+        Self { height, width, truth_offsets: vec![0], ..Default::default() }
+    }
+
+    pub fn steps(&self) -> usize {
+        self.states.len()
+    }
+
+    pub fn trials(&self) -> usize {
+        self.trial_seeds.len()
+    }
+
+    pub fn cells(&self) -> usize {
+        self.height * self.width
+    }
+
+    fn packed(&self) -> usize {
+        self.cells() / 8
+    }
+
+    /// The map of step `n`, unpacked into `out` (cells() bytes).
+    pub fn map(&self, n: usize, out: &mut [u8]) {
+        unpack(&self.maps[n * self.packed()..(n + 1) * self.packed()], out)
+    }
+
+    pub fn truth(&self, n: usize) -> &[[f32; 2]] {
+        &self.truth_points[self.truth_offsets[n] as usize..self.truth_offsets[n + 1] as usize]
+    }
+
+    /// The free cells of step `n`'s trial, unpacked into `out`.
+    pub fn free_of(&self, n: usize, out: &mut [u8]) {
+        let t = self.step_trial[n] as usize;
+        unpack(&self.free[t * self.packed()..(t + 1) * self.packed()], out)
+    }
+
+    /// Appends a trial's free cells; returns its index.
+    pub fn push_trial(&mut self, seed: u64, free: &[u8]) -> i64 {
+        pack(free, &mut self.free);
+        self.trial_seeds.push(seed as i64);
+        self.trial_seeds.len() as i64 - 1
+    }
+
+    pub fn push_step(&mut self, trial: i64, map: &[u8], state: [f32; 7], truth: impl IntoIterator<Item = [f32; 2]>) {
+        pack(map, &mut self.maps);
+        self.states.push(state);
+        self.step_trial.push(trial);
+        self.truth_points.extend(truth);
+        self.truth_offsets.push(self.truth_points.len() as i64);
+    }
+
+    /// The split as safetensors bytes.
+    pub fn to_safetensors(&self) -> Vec<u8> {
+        let (n, t, h, w) = (self.steps(), self.trials(), self.height, self.width);
+        let parts: Vec<(&str, &str, Vec<usize>, &[u8])> = vec![
+            ("free", "U8", vec![t, h, w / 8], &self.free),
+            ("maps", "U8", vec![n, h, w / 8], &self.maps),
+            ("states", "F32", vec![n, 7], bytemuck::cast_slice(&self.states)),
+            ("step_trial", "I64", vec![n], bytemuck::cast_slice(&self.step_trial)),
+            ("trial_seeds", "I64", vec![t], bytemuck::cast_slice(&self.trial_seeds)),
+            ("truth_offsets", "I64", vec![n + 1], bytemuck::cast_slice(&self.truth_offsets)),
+            ("truth_points", "F32", vec![self.truth_points.len(), 2], bytemuck::cast_slice(&self.truth_points)),
+        ];
+        let mut header = serde_json::Map::new();
+        let mut offset = 0usize;
+        for (name, dtype, shape, bytes) in &parts {
+            header.insert((*name).into(), json!({ "dtype": dtype, "shape": shape, "data_offsets": [offset, offset + bytes.len()] }));
+            offset += bytes.len();
+        }
+        header.insert("__metadata__".into(), json!({ "format": FORMAT }));
+        let mut text = serde_json::to_string(&header).expect("a JSON map serializes");
+        while (8 + text.len()) % 8 != 0 {
+            text.push(' ');
+        }
+        let mut out = Vec::with_capacity(8 + text.len() + offset);
+        out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+        out.extend_from_slice(text.as_bytes());
+        for (_, _, _, bytes) in parts {
+            out.extend_from_slice(bytes);
+        }
+        out
+    }
+
+    /// Reads a split; every inconsistency is an error naming the tensor.
+    pub fn from_safetensors(bytes: &[u8]) -> Result<Split, String> {
+        if bytes.len() < 8 {
+            return Err("file is shorter than a safetensors header".into());
+        }
+        let hlen = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        let body = 8usize.checked_add(hlen).filter(|&e| e <= bytes.len()).ok_or("header length runs past the end of the file (truncated?)")?;
+        let header: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_slice(&bytes[8..body]).map_err(|e| format!("header is not JSON: {e}"))?;
+        let data = &bytes[body..];
+        let get = |name: &str, dtype: &str, rank: usize| -> Result<(Vec<usize>, &[u8]), String> {
+            let t = header.get(name).ok_or_else(|| format!("tensor {name} is missing"))?;
+            if t["dtype"] != dtype {
+                return Err(format!("tensor {name} is {}, expected {dtype}", t["dtype"]));
+            }
+            let shape: Vec<usize> = serde_json::from_value(t["shape"].clone()).map_err(|e| format!("tensor {name}: shape: {e}"))?;
+            let off: [usize; 2] = serde_json::from_value(t["data_offsets"].clone()).map_err(|e| format!("tensor {name}: offsets: {e}"))?;
+            if shape.len() != rank {
+                return Err(format!("tensor {name} has rank {}, expected {rank}", shape.len()));
+            }
+            let size = match dtype {
+                "U8" => 1,
+                "F32" => 4,
+                _ => 8,
+            };
+            if off[1] < off[0] || off[1] > data.len() || off[1] - off[0] != shape.iter().product::<usize>() * size {
+                return Err(format!("tensor {name}: data {:?} does not fit shape {shape:?} in a {}-byte body (truncated?)", off, data.len()));
+            }
+            Ok((shape, &data[off[0]..off[1]]))
+        };
+        let (ms, maps) = get("maps", "U8", 3)?;
+        let (fs, free) = get("free", "U8", 3)?;
+        let (_, states) = get("states", "F32", 2)?;
+        let (_, step_trial) = get("step_trial", "I64", 1)?;
+        let (_, seeds) = get("trial_seeds", "I64", 1)?;
+        let (_, offsets) = get("truth_offsets", "I64", 1)?;
+        let (_, points) = get("truth_points", "F32", 2)?;
+        let split = Split {
+            height: ms[1],
+            width: ms[2] * 8,
+            maps: maps.to_vec(),
+            states: bytemuck::pod_collect_to_vec(states),
+            step_trial: bytemuck::pod_collect_to_vec(step_trial),
+            truth_offsets: bytemuck::pod_collect_to_vec(offsets),
+            truth_points: bytemuck::pod_collect_to_vec(points),
+            free: free.to_vec(),
+            trial_seeds: bytemuck::pod_collect_to_vec(seeds),
+        };
+        let n = split.steps();
+        if ms[0] != n || split.step_trial.len() != n || split.truth_offsets.len() != n + 1 {
+            return Err(format!("maps, states, step_trial and truth_offsets disagree on the step count ({n})"));
+        }
+        if fs[1..] != ms[1..] || fs[0] != split.trials() {
+            return Err("free does not match the grid or the trial count".into());
+        }
+        if split.step_trial.iter().any(|&t| t < 0 || t as usize >= split.trials()) {
+            return Err("step_trial points past the trials".into());
+        }
+        if split.truth_offsets.windows(2).any(|w| w[1] < w[0]) || split.truth_offsets.last().copied() != Some(split.truth_points.len() as i64) {
+            return Err("truth_offsets are not a partition of truth_points".into());
+        }
+        Ok(split)
+    }
+
+    pub fn load(path: &Path) -> Result<Split, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        Split::from_safetensors(&bytes).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    std::fs::rename(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FREE: [u8; 16] = [1, 1, 0, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 1, 1];
+
+    fn sample() -> Split {
+        let mut s = Split::new(2, 8);
+        let t = s.push_trial(7, &FREE);
+        let mut map = [0u8; 16];
+        map[3] = 1;
+        map[9] = 1;
+        s.push_step(t, &map, [1.0, 2.0, 0.1, 0.2, 4.0, 4.0, 0.5], [[0.5, 0.5], [0.6, 0.6]]);
+        s.push_step(t, &[1; 16], [1.1, 2.0, 0.1, 0.2, 4.0, 4.0, 0.5], []);
+        s
+    }
+
+    #[test]
+    fn round_trips_through_safetensors() {
+        let s = sample();
+        let back = Split::from_safetensors(&s.to_safetensors()).unwrap();
+        assert_eq!(back, s);
+        assert_eq!(back.truth(0).len(), 2);
+        assert!(back.truth(1).is_empty());
+        let mut out = [9u8; 16];
+        back.free_of(1, &mut out);
+        assert_eq!(out, FREE);
+        back.map(0, &mut out);
+        assert_eq!(out.iter().enumerate().filter(|(_, c)| **c == 1).map(|(i, _)| i).collect::<Vec<_>>(), [3, 9]);
+    }
+
+    #[test]
+    fn truncated_or_foreign_files_are_errors() {
+        let bytes = sample().to_safetensors();
+        for cut in [0, 5, 20, bytes.len() - 3] {
+            assert!(Split::from_safetensors(&bytes[..cut]).is_err(), "cut at {cut}");
+        }
+        assert!(Split::from_safetensors(b"\x10\0\0\0\0\0\0\0{not json at all}").is_err());
+    }
+}
