@@ -32,14 +32,20 @@ fn gauss(rng: &mut impl Rng) -> f64 {
 
 /// The trials of `seeds` in `scenario`, recorded into one split. `progress(done, steps)` is
 /// called after each trial.
-pub fn generate(scenario: Scenario, seeds: Range<u64>, config: &Config, mut progress: impl FnMut(usize, usize)) -> Split {
+pub fn generate(
+    scenario: Scenario,
+    seeds: Range<u64>,
+    config: &Config,
+    mut progress: impl FnMut(usize, usize),
+) -> Split {
     let grid = config.grid.spec();
     let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
     for (done, seed) in seeds.enumerate() {
         let scene = Scene::generate(scenario, seed);
         let mut rng = gmipc_sim::rng_for(seed, 7, 0);
         let mut trial_index = None;
-        let compute = Compute::new(shared_types::config::ComputePolicy::Cpu).expect("the CPU reference always exists");
+        let compute =
+            Compute::new(shared_types::config::ComputePolicy::Cpu).expect("the CPU reference always exists");
         run_trial_with(
             scene,
             config,
@@ -53,7 +59,15 @@ pub fn generate(scenario: Scenario, seeds: Range<u64>, config: &Config, mut prog
                     return;
                 }
                 let r = &step.map.robot;
-                let state = [r.position[0], r.position[1], r.velocity[0], r.velocity[1], r.goal[0], r.goal[1], r.heading];
+                let state = [
+                    r.position[0],
+                    r.position[1],
+                    r.velocity[0],
+                    r.velocity[1],
+                    r.goal[0],
+                    r.goal[1],
+                    r.heading,
+                ];
                 split.push_step(t, step.cells, state, step.truth_points.iter().map(|p| [p.x, p.y]));
             },
         );

@@ -114,7 +114,13 @@ impl Split {
         self.trial_seeds.len() as i64 - 1
     }
 
-    pub fn push_step(&mut self, trial: i64, map: &[u8], state: [f32; 7], truth: impl IntoIterator<Item = [f32; 2]>) {
+    pub fn push_step(
+        &mut self,
+        trial: i64,
+        map: &[u8],
+        state: [f32; 7],
+        truth: impl IntoIterator<Item = [f32; 2]>,
+    ) {
         pack(map, &mut self.maps);
         self.states.push(state);
         self.step_trial.push(trial);
@@ -132,12 +138,20 @@ impl Split {
             ("step_trial", "I64", vec![n], bytemuck::cast_slice(&self.step_trial)),
             ("trial_seeds", "I64", vec![t], bytemuck::cast_slice(&self.trial_seeds)),
             ("truth_offsets", "I64", vec![n + 1], bytemuck::cast_slice(&self.truth_offsets)),
-            ("truth_points", "F32", vec![self.truth_points.len(), 2], bytemuck::cast_slice(&self.truth_points)),
+            (
+                "truth_points",
+                "F32",
+                vec![self.truth_points.len(), 2],
+                bytemuck::cast_slice(&self.truth_points),
+            ),
         ];
         let mut header = serde_json::Map::new();
         let mut offset = 0usize;
         for (name, dtype, shape, bytes) in &parts {
-            header.insert((*name).into(), json!({ "dtype": dtype, "shape": shape, "data_offsets": [offset, offset + bytes.len()] }));
+            header.insert(
+                (*name).into(),
+                json!({ "dtype": dtype, "shape": shape, "data_offsets": [offset, offset + bytes.len()] }),
+            );
             offset += bytes.len();
         }
         header.insert("__metadata__".into(), json!({ "format": FORMAT }));
@@ -160,7 +174,10 @@ impl Split {
             return Err("file is shorter than a safetensors header".into());
         }
         let hlen = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-        let body = 8usize.checked_add(hlen).filter(|&e| e <= bytes.len()).ok_or("header length runs past the end of the file (truncated?)")?;
+        let body = 8usize
+            .checked_add(hlen)
+            .filter(|&e| e <= bytes.len())
+            .ok_or("header length runs past the end of the file (truncated?)")?;
         let header: serde_json::Map<String, serde_json::Value> =
             serde_json::from_slice(&bytes[8..body]).map_err(|e| format!("header is not JSON: {e}"))?;
         let data = &bytes[body..];
@@ -169,8 +186,10 @@ impl Split {
             if t["dtype"] != dtype {
                 return Err(format!("tensor {name} is {}, expected {dtype}", t["dtype"]));
             }
-            let shape: Vec<usize> = serde_json::from_value(t["shape"].clone()).map_err(|e| format!("tensor {name}: shape: {e}"))?;
-            let off: [usize; 2] = serde_json::from_value(t["data_offsets"].clone()).map_err(|e| format!("tensor {name}: offsets: {e}"))?;
+            let shape: Vec<usize> = serde_json::from_value(t["shape"].clone())
+                .map_err(|e| format!("tensor {name}: shape: {e}"))?;
+            let off: [usize; 2] = serde_json::from_value(t["data_offsets"].clone())
+                .map_err(|e| format!("tensor {name}: offsets: {e}"))?;
             if shape.len() != rank {
                 return Err(format!("tensor {name} has rank {}, expected {rank}", shape.len()));
             }
@@ -179,8 +198,15 @@ impl Split {
                 "F32" => 4,
                 _ => 8,
             };
-            if off[1] < off[0] || off[1] > data.len() || off[1] - off[0] != shape.iter().product::<usize>() * size {
-                return Err(format!("tensor {name}: data {:?} does not fit shape {shape:?} in a {}-byte body (truncated?)", off, data.len()));
+            if off[1] < off[0]
+                || off[1] > data.len()
+                || off[1] - off[0] != shape.iter().product::<usize>() * size
+            {
+                return Err(format!(
+                    "tensor {name}: data {:?} does not fit shape {shape:?} in a {}-byte body (truncated?)",
+                    off,
+                    data.len()
+                ));
             }
             Ok((shape, &data[off[0]..off[1]]))
         };
@@ -204,7 +230,9 @@ impl Split {
         };
         let n = split.steps();
         if ms[0] != n || split.step_trial.len() != n || split.truth_offsets.len() != n + 1 {
-            return Err(format!("maps, states, step_trial and truth_offsets disagree on the step count ({n})"));
+            return Err(format!(
+                "maps, states, step_trial and truth_offsets disagree on the step count ({n})"
+            ));
         }
         if fs[1..] != ms[1..] || fs[0] != split.trials() {
             return Err("free does not match the grid or the trial count".into());
@@ -212,7 +240,9 @@ impl Split {
         if split.step_trial.iter().any(|&t| t < 0 || t as usize >= split.trials()) {
             return Err("step_trial points past the trials".into());
         }
-        if split.truth_offsets.windows(2).any(|w| w[1] < w[0]) || split.truth_offsets.last().copied() != Some(split.truth_points.len() as i64) {
+        if split.truth_offsets.windows(2).any(|w| w[1] < w[0])
+            || split.truth_offsets.last().copied() != Some(split.truth_points.len() as i64)
+        {
             return Err("truth_offsets are not a partition of truth_points".into());
         }
         Ok(split)
@@ -261,7 +291,10 @@ mod tests {
         back.free_of(1, &mut out);
         assert_eq!(out, FREE);
         back.map(0, &mut out);
-        assert_eq!(out.iter().enumerate().filter(|(_, c)| **c == 1).map(|(i, _)| i).collect::<Vec<_>>(), [3, 9]);
+        assert_eq!(
+            out.iter().enumerate().filter(|(_, c)| **c == 1).map(|(i, _)| i).collect::<Vec<_>>(),
+            [3, 9]
+        );
     }
 
     #[test]

@@ -4,6 +4,7 @@
 
 pub mod dataset;
 pub mod em;
+pub mod losses;
 mod provider;
 
 pub use provider::{Provider, ProviderKind};
