@@ -2,6 +2,7 @@
 
 mod bench;
 mod info;
+mod learn;
 mod run;
 mod scene_cmd;
 
@@ -37,6 +38,13 @@ enum Command {
     /// steps.csv, pids.json, trajectory.png and logs/ into --out, and prints the latency table.
     /// If a stage dies, names it, shows the end of its stderr and exits 1.
     Run(run::Args),
+    /// Record training data: randomised trials of a scenario driven by the data-collection
+    /// controller (planner on oracle ellipses with exploration noise), split into train,
+    /// validation and test by disjoint seed ranges.
+    Datagen(learn::DatagenArgs),
+    /// Train a GM-IPC network (K components) on a datagen directory; shows each epoch and
+    /// writes the weights (safetensors), a JSON sidecar and a CSV log.
+    Train(learn::TrainArgs),
     /// Measure a part of the pipeline and print its figures (median, p90, p99).
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -67,6 +75,8 @@ fn main() -> ExitCode {
         Command::Info(args) => info::run(args),
         Command::Scene(args) => scene_cmd::run(args),
         Command::Run(args) => run::run(args),
+        Command::Datagen(args) => learn::datagen(args),
+        Command::Train(args) => learn::train_cmd(args),
         Command::Bench(b) => bench::run(b),
     };
     match result {

@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use gmipc_eval::runner::run_trial;
-use gmipc_ipc::ProviderKind;
+use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::record::{TRAJECTORY_COLUMNS, steps_csv};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
@@ -56,7 +56,7 @@ fn four_processes_in_lockstep_match_the_in_process_runner_bit_for_bit() {
     let trial = run_trial(
         Scene::generate(Scenario::Mixed, 3),
         &config,
-        ProviderKind::Em,
+        Provider::new(ProviderKind::Em, &config).unwrap(),
         Compute::new(ComputePolicy::Cpu).unwrap(),
         3,
     );

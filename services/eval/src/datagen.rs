@@ -8,7 +8,7 @@
 
 use std::ops::Range;
 
-use gmipc_ipc::ProviderKind;
+use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_ipc::dataset::Split;
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
@@ -24,23 +24,42 @@ pub const EVALUATION_BASE: u64 = 9_000_000;
 pub const EXPLORATION_STD: f64 = 0.08;
 /// Every this many steps is recorded (neighbouring steps are nearly the same sample).
 pub const STRIDE: u64 = 2;
+/// V_t is stored evenly thinned to at most this many samples per step (training draws a few
+/// hundred; evaluation measures inclusion on the full V_t from the simulator).
+pub const MAX_STORED_TRUTH: usize = 1024;
 
 fn gauss(rng: &mut impl Rng) -> f64 {
     let (u1, u2): (f64, f64) = (rng.random(), rng.random());
     (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
-/// The trials of `seeds` in `scenario`, recorded into one split. `progress(done, steps)` is
-/// called after each trial.
-pub fn generate(
-    scenario: Scenario,
-    seeds: Range<u64>,
-    config: &Config,
-    mut progress: impl FnMut(usize, usize),
-) -> Split {
+/// The trials of `seeds` in `scenario`, recorded into one split, on two threads (the machine
+/// has two cores). `progress(done, steps)` is called after each trial. The split is the same
+/// as a single thread would make: each half is recorded alone, then they are joined in order.
+pub fn generate(scenario: Scenario, seeds: Range<u64>, config: &Config, progress: impl FnMut(usize, usize) + Send) -> Split {
+    let mid = seeds.start + (seeds.end - seeds.start) / 2;
+    let progress = std::sync::Mutex::new((progress, 0usize, 0usize));
+    let tick = |steps: usize| {
+        let mut p = progress.lock().unwrap_or_else(|e| e.into_inner());
+        p.1 += 1;
+        p.2 += steps;
+        let (done, total) = (p.1, p.2);
+        (p.0)(done, total);
+    };
+    let (mut first, second) = std::thread::scope(|s| {
+        let a = s.spawn(|| generate_serial(scenario, seeds.start..mid, config, &tick));
+        let b = generate_serial(scenario, mid..seeds.end, config, &tick);
+        (a.join().expect("datagen thread panicked"), b)
+    });
+    first.append(second);
+    first
+}
+
+fn generate_serial(scenario: Scenario, seeds: Range<u64>, config: &Config, tick: &(impl Fn(usize) + Sync)) -> Split {
     let grid = config.grid.spec();
     let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
-    for (done, seed) in seeds.enumerate() {
+    for seed in seeds {
+        let before = split.steps();
         let scene = Scene::generate(scenario, seed);
         let mut rng = gmipc_sim::rng_for(seed, 7, 0);
         let mut trial_index = None;
@@ -49,7 +68,7 @@ pub fn generate(
         run_trial_with(
             scene,
             config,
-            ProviderKind::Oracle,
+            Provider::new(ProviderKind::Oracle, config).expect("the oracle needs no file"),
             compute,
             seed,
             |_, u| [u[0] + EXPLORATION_STD * gauss(&mut rng), u[1] + EXPLORATION_STD * gauss(&mut rng)],
@@ -68,10 +87,11 @@ pub fn generate(
                     r.goal[1],
                     r.heading,
                 ];
-                split.push_step(t, step.cells, state, step.truth_points.iter().map(|p| [p.x, p.y]));
+                let stride = step.truth_points.len().div_ceil(MAX_STORED_TRUTH).max(1);
+                split.push_step(t, step.cells, state, step.truth_points.iter().step_by(stride).map(|p| [p.x, p.y]));
             },
         );
-        progress(done + 1, split.steps());
+        tick(split.steps() - before);
     }
     split
 }

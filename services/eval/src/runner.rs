@@ -2,7 +2,7 @@
 //! processes call them, without a bus. Data generation and evaluation use it for speed; a test
 //! checks that the processes produce the same trajectory.
 
-use gmipc_ipc::{Provider, ProviderKind};
+use gmipc_ipc::Provider;
 use gmipc_perception::Perception;
 use gmipc_planner::Planner;
 use gmipc_sim::record::{StepRow, TrialResult};
@@ -34,7 +34,7 @@ pub struct StepView<'a> {
 pub fn run_trial(
     scene: Scene,
     config: &Config,
-    provider: ProviderKind,
+    provider: Provider,
     compute: Compute,
     trial: u64,
 ) -> Trial {
@@ -46,7 +46,7 @@ pub fn run_trial(
 pub fn run_trial_with(
     scene: Scene,
     config: &Config,
-    provider: ProviderKind,
+    mut provider: Provider,
     compute: Compute,
     trial: u64,
     mut perturb: impl FnMut(u64, [f64; 2]) -> [f64; 2],
@@ -54,7 +54,6 @@ pub fn run_trial_with(
 ) -> Trial {
     let mut sim = Simulator::new(scene.clone(), config, trial);
     let mut perception = Perception::new(config, compute);
-    let mut provider = Provider::new(provider, config);
     let mut planner = Planner::new(config);
     let grid = perception.grid();
     let mut cells = vec![0u8; grid.len()];

@@ -128,6 +128,19 @@ impl Split {
         self.truth_offsets.push(self.truth_points.len() as i64);
     }
 
+    /// Appends another split of the same grid (its trials and steps after ours).
+    pub fn append(&mut self, other: Split) {
+        assert_eq!((self.height, self.width), (other.height, other.width), "splits of different grids");
+        let (trials, points) = (self.trials() as i64, self.truth_points.len() as i64);
+        self.maps.extend(other.maps);
+        self.states.extend(other.states);
+        self.step_trial.extend(other.step_trial.iter().map(|t| t + trials));
+        self.truth_offsets.extend(other.truth_offsets.iter().skip(1).map(|o| o + points));
+        self.truth_points.extend(other.truth_points);
+        self.free.extend(other.free);
+        self.trial_seeds.extend(other.trial_seeds);
+    }
+
     /// The split as safetensors bytes.
     pub fn to_safetensors(&self) -> Vec<u8> {
         let (n, t, h, w) = (self.steps(), self.trials(), self.height, self.width);
@@ -295,6 +308,17 @@ mod tests {
             out.iter().enumerate().filter(|(_, c)| **c == 1).map(|(i, _)| i).collect::<Vec<_>>(),
             [3, 9]
         );
+    }
+
+    #[test]
+    fn appending_keeps_indices_consistent() {
+        let mut a = sample();
+        a.append(sample());
+        let back = Split::from_safetensors(&a.to_safetensors()).unwrap();
+        assert_eq!((back.steps(), back.trials()), (4, 2));
+        assert_eq!(back.step_trial, [0, 0, 1, 1]);
+        assert_eq!(back.truth(2).len(), 2);
+        assert!(back.truth(3).is_empty());
     }
 
     #[test]

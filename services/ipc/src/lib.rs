@@ -5,6 +5,9 @@
 pub mod dataset;
 pub mod em;
 pub mod losses;
+pub mod model;
+pub mod persist;
+pub mod train;
 mod provider;
 
 pub use provider::{Provider, ProviderKind};

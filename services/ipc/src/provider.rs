@@ -11,12 +11,61 @@ use shared_types::limits::K_MAX;
 use shared_types::{Component, Mixture, OccupancyHeader, Point2, Stamp, TruthHeader};
 
 use crate::em::{Gaussian, cover, fit};
+use crate::model::{GmIpc, STATE_FEATURES, state_features};
+
+/// A loaded network, run on the CPU (burn-flex) one map at a time.
+struct Learned {
+    model: GmIpc,
+    device: burn::prelude::Device,
+    grid: usize,
+    input: Vec<f32>,
+}
+
+impl Learned {
+    fn load(path: &std::path::Path) -> Result<Self, String> {
+        let device = burn::prelude::Device::flex();
+        let (model, info) = crate::persist::load(path, &device)?;
+        let grid = info.architecture.grid;
+        Ok(Self { model, device, grid, input: vec![0.0; grid * grid] })
+    }
+
+    fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
+        use burn::prelude::*;
+        // Nothing perceived: no obstacle to bound (the network was trained on steps with one).
+        if cells.len() != self.grid * self.grid || !cells.contains(&1) {
+            return Vec::new();
+        }
+        let mut input = self.input.clone();
+        for (d, &c) in input.iter_mut().zip(cells) {
+            *d = c as f32;
+        }
+        let r = &header.robot;
+        let s = state_features(&[r.position[0], r.position[1], r.velocity[0], r.velocity[1], r.goal[0], r.goal[1], r.heading]);
+        let maps = Tensor::<4>::from_data(TensorData::new(input, [1, 1, self.grid, self.grid]), &self.device);
+        let states = Tensor::<2>::from_data(TensorData::new(s.to_vec(), [1, STATE_FEATURES]), &self.device);
+        let m = self.model.forward(maps, states);
+        let get = |t: Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
+        let (means, covs) = (get(m.means), get(m.covs));
+        let weights = m.weights.into_data().try_into_vec_as::<f64>().unwrap_or_default();
+        (0..weights.len())
+            .map(|i| Gaussian {
+                mean: [means[2 * i], means[2 * i + 1]],
+                cov: [covs[3 * i], covs[3 * i + 1], covs[3 * i + 2]],
+                weight: weights[i],
+                support: 0,
+            })
+            .filter(|g| g.mean.iter().chain(&g.cov).all(|v| v.is_finite()) && g.weight.is_finite())
+            .collect()
+    }
+}
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ProviderKind {
     Em,
     /// Uses ground truth: an upper bound.
     Oracle,
+    /// A trained GM-IPC network (weights file; its sidecar beside it).
+    Model(std::path::PathBuf),
 }
 
 impl ProviderKind {
@@ -28,16 +77,18 @@ impl ProviderKind {
         match self {
             ProviderKind::Em => "em",
             ProviderKind::Oracle => "oracle (ground truth: upper bound)",
+            ProviderKind::Model(_) => "learned GM-IPC",
         }
     }
 }
 
 impl fmt::Display for ProviderKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            ProviderKind::Em => "em",
-            ProviderKind::Oracle => "oracle",
-        })
+        match self {
+            ProviderKind::Em => f.write_str("em"),
+            ProviderKind::Oracle => f.write_str("oracle"),
+            ProviderKind::Model(p) => write!(f, "{}", p.display()),
+        }
     }
 }
 
@@ -47,7 +98,10 @@ impl FromStr for ProviderKind {
         match s {
             "em" => Ok(ProviderKind::Em),
             "oracle" => Ok(ProviderKind::Oracle),
-            other => Err(format!("unknown mixture provider {other:?}: expected em or oracle")),
+            path if path.ends_with(".safetensors") || std::path::Path::new(path).is_file() => {
+                Ok(ProviderKind::Model(path.into()))
+            }
+            other => Err(format!("unknown mixture provider {other:?}: expected em, oracle or a .safetensors model file")),
         }
     }
 }
@@ -62,6 +116,7 @@ const EM_ITERATIONS: usize = 40;
 
 pub struct Provider {
     kind: ProviderKind,
+    learned: Option<Learned>,
     tau: f64,
     cell: f64,
     spacing: f64,
@@ -69,14 +124,20 @@ pub struct Provider {
 }
 
 impl Provider {
-    pub fn new(kind: ProviderKind, config: &Config) -> Self {
-        Self {
+    /// A provider; loading a model file can fail (the error names the file).
+    pub fn new(kind: ProviderKind, config: &Config) -> Result<Self, String> {
+        let learned = match &kind {
+            ProviderKind::Model(path) => Some(Learned::load(path)?),
+            _ => None,
+        };
+        Ok(Self {
             kind,
+            learned,
             tau: chi2_2(config.ipc.rho),
             cell: config.grid.spec().cell_size as f64,
             spacing: config.truth.sample_spacing,
             points: Vec::new(),
-        }
+        })
     }
 
     pub fn kind(&self) -> &ProviderKind {
@@ -123,6 +184,11 @@ impl Provider {
                 (comps, |_| 1.0)
             }
             (ProviderKind::Oracle, None) => (Vec::new(), |_| 1.0),
+            (ProviderKind::Model(_), _) => {
+                let learned = self.learned.as_ref().expect("loaded in new");
+                let comps = learned.infer(header, cells);
+                (comps, |g| g.weight)
+            }
         };
         for (slot, g) in m.components.iter_mut().zip(&comps) {
             *slot = Component {

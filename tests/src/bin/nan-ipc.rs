@@ -14,7 +14,7 @@ fn main() {
     let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
     let run_id = value("--run-id").expect("--run-id");
     let config = value("--config").map(|p| Config::load(p.as_ref()).expect("config")).unwrap_or_default();
-    let mut provider = Provider::new(ProviderKind::Em, &config);
+    let mut provider = Provider::new(ProviderKind::Em, &config).expect("em needs no file");
     let bus = Bus::open(&run_id, "nan-ipc").expect("bus");
     let mut maps = SliceSubscriber::<OccupancyHeader, u8>::new(
         &bus,

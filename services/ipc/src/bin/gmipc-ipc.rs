@@ -18,7 +18,7 @@ struct Args {
     run_id: String,
     #[arg(long)]
     config: Option<PathBuf>,
-    /// em, or oracle (uses ground truth: an upper bound).
+    /// em, oracle (uses ground truth: an upper bound), or a GM-IPC model file (.safetensors).
     #[arg(long, default_value = "em")]
     provider: ProviderKind,
 }
@@ -40,7 +40,7 @@ fn run(args: Args) -> Result<(), String> {
     };
     let needs_truth = args.provider.needs_truth();
     eprintln!("[ipc] mixture provider: {}", args.provider.label());
-    let mut provider = Provider::new(args.provider, &config);
+    let mut provider = Provider::new(args.provider, &config)?;
     let bus = Bus::open(&args.run_id, "ipc").map_err(|e| e.to_string())?;
     let mut maps = SliceSubscriber::<OccupancyHeader, u8>::new(
         &bus,

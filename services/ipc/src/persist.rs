@@ -1,0 +1,69 @@
+//! Model files: the weights as safetensors (burn-store; tensor names are the module's field
+//! paths, e.g. `conv1.weight`, loadable from PyTorch with `safetensors.torch.load_file`) and a
+//! JSON sidecar with the architecture and how the model was trained. Both are written through a
+//! temporary file and a rename; a truncated, foreign or mismatched file is an error that names
+//! the file, never a panic.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use burn::store::{ModuleSnapshot, SafetensorsStore};
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::write_atomic;
+use crate::model::{Architecture, GmIpc};
+
+pub const FORMAT: &str = "gmipc-gm-ipc-1";
+
+/// The sidecar: everything needed to rebuild and use the network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelInfo {
+    pub format: String,
+    pub architecture: Architecture,
+    /// Confidence rho of the ellipses the model was trained for.
+    pub rho: f64,
+    pub smoothing: f64,
+    pub name: String,
+    pub trained_on: String,
+    pub options: serde_json::Value,
+    pub val_inclusion: f64,
+}
+
+/// `model.safetensors` -> `model.json`.
+pub fn sidecar_path(weights: &Path) -> PathBuf {
+    weights.with_extension("json")
+}
+
+pub fn save(model: &GmIpc, info: &ModelInfo, weights: &Path) -> Result<(), String> {
+    let mut store = SafetensorsStore::from_bytes(None);
+    model.save_into(&mut store).map_err(|e| format!("cannot serialize the model: {e}"))?;
+    let bytes = store.get_bytes().map_err(|e| format!("cannot serialize the model: {e}"))?;
+    let json = serde_json::to_string_pretty(info).map_err(|e| e.to_string())?;
+    write_atomic(weights, &bytes).map_err(|e| format!("cannot write {}: {e}", weights.display()))?;
+    let side = sidecar_path(weights);
+    write_atomic(&side, json.as_bytes()).map_err(|e| format!("cannot write {}: {e}", side.display()))
+}
+
+pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), String> {
+    let side = sidecar_path(weights);
+    let text = std::fs::read_to_string(&side).map_err(|e| format!("cannot read the model sidecar {}: {e}", side.display()))?;
+    let info: ModelInfo =
+        serde_json::from_str(&text).map_err(|e| format!("{} is not a gmipc model sidecar: {e}", side.display()))?;
+    if info.format != FORMAT {
+        return Err(format!("{}: format {:?}, this gmipc reads {FORMAT:?}", side.display(), info.format));
+    }
+    let a = info.architecture;
+    if a.components == 0 || a.components > shared_types::limits::K_MAX || a.grid == 0 || a.grid % 16 != 0 || a.fusion == 0 {
+        return Err(format!("{}: architecture {a:?} is not one this gmipc builds", side.display()));
+    }
+    let bytes = std::fs::read(weights).map_err(|e| format!("cannot read {}: {e}", weights.display()))?;
+    // A fresh module each time: a failed load may have applied part of the file.
+    let mut model = GmIpc::new(&a, device);
+    let result = model
+        .load_from(&mut SafetensorsStore::from_bytes(Some(bytes)))
+        .map_err(|e| format!("{} is not a GM-IPC model of {a:?}: {e}", weights.display()))?;
+    if !result.missing.is_empty() || !result.errors.is_empty() {
+        return Err(format!("{}: missing {:?}, errors {:?}", weights.display(), result.missing, result.errors));
+    }
+    Ok((model, info))
+}

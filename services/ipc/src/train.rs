@@ -1,0 +1,234 @@
+//! Training (paper Sec. IV-A): Adam, batch 16, learning rate 1e-3 with cosine decay, early
+//! stopping on the validation inclusion loss; flags for the ablations.
+
+use std::time::Instant;
+
+use burn::lr_scheduler::cosine::CosineAnnealingLrSchedulerConfig;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+use crate::dataset::Split;
+use crate::losses::{empty, inclusion, nll};
+use crate::model::{Architecture, GmIpc, STATE_FEATURES, state_features};
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrainOptions {
+    pub components: usize,
+    pub epochs: usize,
+    pub batch: usize,
+    pub learning_rate: f64,
+    /// Epochs without a better validation inclusion loss before stopping.
+    pub patience: usize,
+    /// Weights of the NLL and the empty-space penalty; 0 turns a term off (the ablations).
+    pub alpha: f64,
+    pub beta: f64,
+    /// Soft-membership smoothing scale s (Mahalanobis units) and the focal exponent of phi.
+    pub smoothing: f64,
+    pub focal_gamma: f64,
+    pub rho: f64,
+    /// V_t samples and free cells drawn per training sample.
+    pub points: usize,
+    pub free_cells: usize,
+    pub seed: u64,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        Self {
+            components: 5,
+            epochs: 12,
+            batch: 16,
+            learning_rate: 1e-3,
+            patience: 3,
+            alpha: 0.05,
+            beta: 1.0,
+            smoothing: 1.0,
+            focal_gamma: 2.0,
+            rho: 0.95,
+            points: 192,
+            free_cells: 192,
+            seed: 0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub train_loss: f64,
+    pub train_inclusion: f64,
+    pub val_inclusion: f64,
+    pub learning_rate: f64,
+    pub seconds: f64,
+    pub samples_per_s: f64,
+}
+
+/// One batch's tensors.
+pub struct Batch {
+    pub maps: Tensor<4>,
+    pub states: Tensor<2>,
+    pub points: Tensor<3>,
+    pub point_mask: Tensor<2>,
+    pub free: Tensor<3>,
+    pub free_mask: Tensor<2>,
+}
+
+/// Tensors of the steps `idx` of `split`: V_t and free cells subsampled (with `rng`) to the
+/// option's counts, padded and masked.
+pub fn batch(split: &Split, idx: &[usize], opts: &TrainOptions, rng: &mut impl Rng, device: &Device) -> Batch {
+    let (b, g) = (idx.len(), split.width);
+    let cells = split.cells();
+    let (np, nf) = (opts.points, opts.free_cells);
+    let mut maps = vec![0f32; b * cells];
+    let mut states = Vec::with_capacity(b * STATE_FEATURES);
+    let (mut pts, mut pmask) = (vec![0f32; b * np * 2], vec![0f32; b * np]);
+    let (mut free, mut fmask) = (vec![0f32; b * nf * 2], vec![0f32; b * nf]);
+    let mut map = vec![0u8; cells];
+    let mut free_map = vec![0u8; cells];
+    let cs = 10.0 / g as f32;
+    for (j, &n) in idx.iter().enumerate() {
+        split.map(n, &mut map);
+        for (d, &c) in maps[j * cells..(j + 1) * cells].iter_mut().zip(&map) {
+            *d = c as f32;
+        }
+        states.extend(state_features(&split.states[n]));
+        let truth = split.truth(n);
+        for k in 0..np.min(truth.len()) {
+            let p = if truth.len() <= np { truth[k] } else { truth[rng.random_range(0..truth.len())] };
+            pts[(j * np + k) * 2..(j * np + k) * 2 + 2].copy_from_slice(&p);
+            pmask[j * np + k] = 1.0;
+        }
+        // Hard negatives: free cells within 1.5 m of the obstacle points.
+        split.free_of(n, &mut free_map);
+        let (lo, hi) = truth.iter().fold(([f32::MAX; 2], [f32::MIN; 2]), |(lo, hi), p| {
+            ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
+        });
+        let near: Vec<[f32; 2]> = (0..cells)
+            .filter(|&c| free_map[c] == 1)
+            .map(|c| [-5.0 + ((c % g) as f32 + 0.5) * cs, -5.0 + ((c / g) as f32 + 0.5) * cs])
+            .filter(|p| p[0] >= lo[0] - 1.5 && p[0] <= hi[0] + 1.5 && p[1] >= lo[1] - 1.5 && p[1] <= hi[1] + 1.5)
+            .collect();
+        for k in 0..nf.min(near.len()) {
+            let p = if near.len() <= nf { near[k] } else { near[rng.random_range(0..near.len())] };
+            free[(j * nf + k) * 2..(j * nf + k) * 2 + 2].copy_from_slice(&p);
+            fmask[j * nf + k] = 1.0;
+        }
+    }
+    let t = |v: Vec<f32>, s: Vec<usize>| TensorData::new(v, s);
+    Batch {
+        maps: Tensor::from_data(t(maps, vec![b, 1, g, g]), device),
+        states: Tensor::from_data(t(states, vec![b, STATE_FEATURES]), device),
+        points: Tensor::from_data(t(pts, vec![b, np, 2]), device),
+        point_mask: Tensor::from_data(t(pmask, vec![b, np]), device),
+        free: Tensor::from_data(t(free, vec![b, nf, 2]), device),
+        free_mask: Tensor::from_data(t(fmask, vec![b, nf]), device),
+    }
+}
+
+/// (total, inclusion) losses of a batch, each averaged over the batch.
+pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tensor<1>) {
+    let tau = -2.0 * (-opts.rho).ln_1p();
+    let m = model.forward(b.maps.clone(), b.states.clone());
+    let incl = inclusion(&m, b.points.clone(), b.point_mask.clone(), tau, opts.smoothing).mean();
+    let mut total = incl.clone();
+    if opts.alpha > 0.0 {
+        total = total + nll(&m, b.points.clone(), b.point_mask.clone()).mean() * opts.alpha;
+    }
+    if opts.beta > 0.0 {
+        total = total + empty(&m, b.free.clone(), b.free_mask.clone(), tau, opts.smoothing, opts.focal_gamma).mean() * opts.beta;
+    }
+    (total, incl)
+}
+
+fn value(t: Tensor<1>) -> f64 {
+    t.into_data().try_into_vec_as::<f64>().map(|v| v[0]).unwrap_or(f64::NAN)
+}
+
+/// Mean inclusion loss over a split (no gradients).
+pub fn evaluate(model: &GmIpc, split: &Split, opts: &TrainOptions, device: &Device) -> f64 {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0xE7A1);
+    let idx: Vec<usize> = (0..split.steps()).collect();
+    let (mut sum, mut n) = (0.0, 0usize);
+    for chunk in idx.chunks(64) {
+        let b = batch(split, chunk, opts, &mut rng, device);
+        sum += value(losses(model, &b, opts).1) * chunk.len() as f64;
+        n += chunk.len();
+    }
+    sum / n.max(1) as f64
+}
+
+/// Trains a model; `progress` sees each epoch's log. Returns the best model by validation
+/// inclusion loss and every epoch's log.
+pub fn train(
+    train: &Split,
+    val: &Split,
+    opts: &TrainOptions,
+    arch: &Architecture,
+    device: &Device,
+    mut progress: impl FnMut(&EpochLog),
+) -> Result<(GmIpc, Vec<EpochLog>), String> {
+    if train.steps() == 0 || val.steps() == 0 {
+        return Err(format!("need training and validation samples (have {} and {})", train.steps(), val.steps()));
+    }
+    if train.width != arch.grid || train.height != arch.grid {
+        return Err(format!("the data's grid is {} x {}, the model's {}", train.width, train.height, arch.grid));
+    }
+    let ad = device.clone().autodiff();
+    ad.seed(opts.seed);
+    let mut model = GmIpc::new(arch, &ad);
+    let mut optim = AdamConfig::new().init();
+    let per_epoch = train.steps().div_ceil(opts.batch);
+    let mut sched = CosineAnnealingLrSchedulerConfig::new(opts.learning_rate, (per_epoch * opts.epochs).max(1))
+        .with_min_lr(opts.learning_rate * 0.01)
+        .init()?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut logs = Vec::new();
+    let mut best: Option<(f64, GmIpc)> = None;
+    let mut stale = 0;
+    for epoch in 1..=opts.epochs {
+        let start = Instant::now();
+        let mut order: Vec<usize> = (0..train.steps()).collect();
+        order.shuffle(&mut rng);
+        let (mut loss_sum, mut incl_sum, mut lr) = (0.0, 0.0, opts.learning_rate);
+        for chunk in order.chunks(opts.batch) {
+            let b = batch(train, chunk, opts, &mut rng, &ad);
+            let (total, incl) = losses(&model, &b, opts);
+            let (t, i) = (value(total.clone().inner()), value(incl.inner()));
+            if !t.is_finite() {
+                return Err(format!("the training loss became {t} in epoch {epoch}"));
+            }
+            loss_sum += t;
+            incl_sum += i;
+            let grads = GradientsParams::from_grads(total.backward(), &model);
+            let step_lr = sched.step();
+            lr = step_lr.base();
+            model = optim.step(step_lr, model, grads);
+        }
+        let val_inclusion = evaluate(&model.valid(), val, opts, device);
+        let seconds = start.elapsed().as_secs_f64();
+        let log = EpochLog {
+            epoch,
+            train_loss: loss_sum / per_epoch as f64,
+            train_inclusion: incl_sum / per_epoch as f64,
+            val_inclusion,
+            learning_rate: lr,
+            seconds,
+            samples_per_s: train.steps() as f64 / seconds,
+        };
+        progress(&log);
+        logs.push(log);
+        if best.as_ref().is_none_or(|(b, _)| val_inclusion < *b) {
+            best = Some((val_inclusion, model.valid()));
+            stale = 0;
+        } else {
+            stale += 1;
+            if stale >= opts.patience {
+                break;
+            }
+        }
+    }
+    Ok((best.expect("at least one epoch ran").1, logs))
+}
