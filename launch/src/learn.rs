@@ -3,7 +3,9 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use gmipc_eval::datagen::{EVALUATION_BASE, EXPLORATION_STD, STRIDE, TEST_OFFSET, VALIDATION_OFFSET, generate};
+use gmipc_eval::datagen::{
+    EVALUATION_BASE, EXPLORATION_STD, STRIDE, TEST_OFFSET, VALIDATION_OFFSET, generate,
+};
 use gmipc_ipc::dataset::{FORMAT, Manifest, Split, SplitInfo, write_atomic};
 use gmipc_ipc::model::Architecture;
 use gmipc_ipc::persist::{self, ModelInfo};
@@ -58,7 +60,9 @@ pub struct TrainArgs {
 }
 
 fn fnv1a(text: &str) -> String {
-    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3));
+    let h = text
+        .bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3));
     format!("{h:016x}")
 }
 
@@ -67,7 +71,10 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         return Err(Failure::input("--trials must be at least 1"));
     }
     if args.seed + 3 * VALIDATION_OFFSET > EVALUATION_BASE {
-        return Err(Failure::input(format!("--seed {} would reach the evaluation seeds ({EVALUATION_BASE}+)", args.seed)));
+        return Err(Failure::input(format!(
+            "--seed {} would reach the evaluation seeds ({EVALUATION_BASE}+)",
+            args.seed
+        )));
     }
     if args.out.exists() && !args.force {
         return Err(Failure::input(format!("{} exists; pass --force to replace it", args.out.display())));
@@ -80,9 +87,14 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         ("test", args.seed + TEST_OFFSET, held_out),
     ];
     // Everything goes into a sibling temporary directory, renamed into place at the end.
-    let tmp = args.out.with_file_name(format!(".{}.tmp-{}", args.out.file_name().and_then(|n| n.to_str()).unwrap_or("data"), std::process::id()));
+    let tmp = args.out.with_file_name(format!(
+        ".{}.tmp-{}",
+        args.out.file_name().and_then(|n| n.to_str()).unwrap_or("data"),
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(|e| Failure::runtime(format!("cannot create {}: {e}", tmp.display())))?;
+    std::fs::create_dir_all(&tmp)
+        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", tmp.display())))?;
     let mut infos = std::collections::BTreeMap::new();
     for (name, first, trials) in splits {
         let split = generate(args.scenario, first..first + trials as u64, &config, |done, steps| {
@@ -91,10 +103,16 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         });
         eprintln!();
         let path = tmp.join(format!("{name}.safetensors"));
-        write_atomic(&path, &split.to_safetensors()).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+        write_atomic(&path, &split.to_safetensors())
+            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
         infos.insert(
             name.to_owned(),
-            SplitInfo { seeds: [first, first + trials as u64], trials, steps: split.steps(), truth_points: split.truth_points.len() },
+            SplitInfo {
+                seeds: [first, first + trials as u64],
+                trials,
+                steps: split.steps(),
+                truth_points: split.truth_points.len(),
+            },
         );
     }
     let manifest = Manifest {
@@ -110,9 +128,11 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
     let text = serde_json::to_string_pretty(&manifest).map_err(|e| Failure::runtime(e.to_string()))?;
     write_atomic(&tmp.join("manifest.json"), text.as_bytes()).map_err(|e| Failure::runtime(e.to_string()))?;
     if args.out.exists() {
-        std::fs::remove_dir_all(&args.out).map_err(|e| Failure::runtime(format!("cannot replace {}: {e}", args.out.display())))?;
+        std::fs::remove_dir_all(&args.out)
+            .map_err(|e| Failure::runtime(format!("cannot replace {}: {e}", args.out.display())))?;
     }
-    std::fs::rename(&tmp, &args.out).map_err(|e| Failure::runtime(format!("cannot move data into {}: {e}", args.out.display())))?;
+    std::fs::rename(&tmp, &args.out)
+        .map_err(|e| Failure::runtime(format!("cannot move data into {}: {e}", args.out.display())))?;
     for (name, i) in &manifest.splits {
         println!("{name}: {} trials (seeds {}..{}), {} samples", i.trials, i.seeds[0], i.seeds[1], i.steps);
     }
@@ -126,14 +146,26 @@ fn load_split(dir: &Path, name: &str) -> Result<Split, Failure> {
 
 pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     if args.components == 0 || args.components > shared_types::limits::K_MAX {
-        return Err(Failure::input(format!("--components {} must be 1..={}", args.components, shared_types::limits::K_MAX)));
+        return Err(Failure::input(format!(
+            "--components {} must be 1..={}",
+            args.components,
+            shared_types::limits::K_MAX
+        )));
     }
     if args.epochs == 0 {
         return Err(Failure::input("--epochs must be at least 1"));
     }
     let manifest: Manifest = std::fs::read(args.data.join("manifest.json"))
-        .map_err(|e| Failure::input(format!("{}: no manifest.json ({e}); run gmipc datagen first", args.data.display())))
-        .and_then(|b| serde_json::from_slice(&b).map_err(|e| Failure::input(format!("{}/manifest.json: {e}", args.data.display()))))?;
+        .map_err(|e| {
+            Failure::input(format!(
+                "{}: no manifest.json ({e}); run gmipc datagen first",
+                args.data.display()
+            ))
+        })
+        .and_then(|b| {
+            serde_json::from_slice(&b)
+                .map_err(|e| Failure::input(format!("{}/manifest.json: {e}", args.data.display())))
+        })?;
     let (train_split, val_split) = (load_split(&args.data, "train")?, load_split(&args.data, "val")?);
     let opts = TrainOptions {
         components: args.components,
@@ -145,7 +177,8 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     };
     let arch = Architecture { components: args.components, grid: train_split.width, fusion: 256 };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
     }
     println!(
         "training K = {} on {} ({} samples, validation {}), alpha {}, beta {}, burn-flex CPU",
@@ -156,20 +189,36 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         opts.alpha,
         opts.beta
     );
-    println!("{:>5} {:>10} {:>10} {:>10} {:>9} {:>7} {:>9}", "epoch", "loss", "train_incl", "val_incl", "lr", "s", "samples/s");
-    let mut csv = String::from("epoch,train_loss,train_inclusion,val_inclusion,learning_rate,seconds,samples_per_s\n");
+    println!(
+        "{:>5} {:>10} {:>10} {:>10} {:>9} {:>7} {:>9}",
+        "epoch", "loss", "train_incl", "val_incl", "lr", "s", "samples/s"
+    );
+    let mut csv =
+        String::from("epoch,train_loss,train_inclusion,val_inclusion,learning_rate,seconds,samples_per_s\n");
     let device = burn::prelude::Device::flex();
     let (model, logs) = train(&train_split, &val_split, &opts, &arch, &device, |l| {
         println!(
             "{:>5} {:>10.4} {:>10.4} {:>10.4} {:>9.2e} {:>7.1} {:>9.1}",
-            l.epoch, l.train_loss, l.train_inclusion, l.val_inclusion, l.learning_rate, l.seconds, l.samples_per_s
+            l.epoch,
+            l.train_loss,
+            l.train_inclusion,
+            l.val_inclusion,
+            l.learning_rate,
+            l.seconds,
+            l.samples_per_s
         );
     })
     .map_err(Failure::runtime)?;
     for l in &logs {
         csv.push_str(&format!(
             "{},{},{},{},{},{},{}\n",
-            l.epoch, l.train_loss, l.train_inclusion, l.val_inclusion, l.learning_rate, l.seconds, l.samples_per_s
+            l.epoch,
+            l.train_loss,
+            l.train_inclusion,
+            l.val_inclusion,
+            l.learning_rate,
+            l.seconds,
+            l.samples_per_s
         ));
     }
     let best = logs.iter().map(|l| l.val_inclusion).fold(f64::INFINITY, f64::min);
@@ -186,7 +235,12 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     };
     persist::save(&model, &info, &args.out).map_err(Failure::runtime)?;
     let log_path = args.out.with_extension("train.csv");
-    write_atomic(&log_path, csv.as_bytes()).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", log_path.display())))?;
-    println!("best validation inclusion loss {best:.4}; wrote {} and {}", args.out.display(), log_path.display());
+    write_atomic(&log_path, csv.as_bytes())
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", log_path.display())))?;
+    println!(
+        "best validation inclusion loss {best:.4}; wrote {} and {}",
+        args.out.display(),
+        log_path.display()
+    );
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `gmipc`: the command-line front of the project. Each subcommand lives in a module of its own.
 
 mod bench;
+mod eval_cmd;
 mod info;
 mod learn;
 mod run;
@@ -45,6 +46,9 @@ enum Command {
     /// Train a GM-IPC network (K components) on a datagen directory; shows each epoch and
     /// writes the weights (safetensors), a JSON sidecar and a CSV log.
     Train(learn::TrainArgs),
+    /// Evaluate a mixture provider (a model file, em or oracle) on held-out scenes.
+    #[command(subcommand)]
+    Eval(eval_cmd::Eval),
     /// Measure a part of the pipeline and print its figures (median, p90, p99).
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -76,6 +80,7 @@ fn main() -> ExitCode {
         Command::Scene(args) => scene_cmd::run(args),
         Command::Run(args) => run::run(args),
         Command::Datagen(args) => learn::datagen(args),
+        Command::Eval(e) => eval_cmd::run(e),
         Command::Train(args) => learn::train_cmd(args),
         Command::Bench(b) => bench::run(b),
     };

@@ -8,8 +8,8 @@
 
 use std::ops::Range;
 
-use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_ipc::dataset::Split;
+use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
 use rand::Rng;
@@ -36,7 +36,12 @@ fn gauss(rng: &mut impl Rng) -> f64 {
 /// The trials of `seeds` in `scenario`, recorded into one split, on two threads (the machine
 /// has two cores). `progress(done, steps)` is called after each trial. The split is the same
 /// as a single thread would make: each half is recorded alone, then they are joined in order.
-pub fn generate(scenario: Scenario, seeds: Range<u64>, config: &Config, progress: impl FnMut(usize, usize) + Send) -> Split {
+pub fn generate(
+    scenario: Scenario,
+    seeds: Range<u64>,
+    config: &Config,
+    progress: impl FnMut(usize, usize) + Send,
+) -> Split {
     let mid = seeds.start + (seeds.end - seeds.start) / 2;
     let progress = std::sync::Mutex::new((progress, 0usize, 0usize));
     let tick = |steps: usize| {
@@ -55,7 +60,12 @@ pub fn generate(scenario: Scenario, seeds: Range<u64>, config: &Config, progress
     first
 }
 
-fn generate_serial(scenario: Scenario, seeds: Range<u64>, config: &Config, tick: &(impl Fn(usize) + Sync)) -> Split {
+fn generate_serial(
+    scenario: Scenario,
+    seeds: Range<u64>,
+    config: &Config,
+    tick: &(impl Fn(usize) + Sync),
+) -> Split {
     let grid = config.grid.spec();
     let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
     for seed in seeds {
@@ -88,7 +98,12 @@ fn generate_serial(scenario: Scenario, seeds: Range<u64>, config: &Config, tick:
                     r.heading,
                 ];
                 let stride = step.truth_points.len().div_ceil(MAX_STORED_TRUTH).max(1);
-                split.push_step(t, step.cells, state, step.truth_points.iter().step_by(stride).map(|p| [p.x, p.y]));
+                split.push_step(
+                    t,
+                    step.cells,
+                    state,
+                    step.truth_points.iter().step_by(stride).map(|p| [p.x, p.y]),
+                );
             },
         );
         tick(split.steps() - before);

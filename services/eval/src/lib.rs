@@ -4,6 +4,7 @@
 pub mod canvas;
 pub mod datagen;
 mod font;
+pub mod metrics;
 pub mod plots;
 pub mod runner;
 pub mod write;

@@ -31,13 +31,7 @@ pub struct StepView<'a> {
     pub mixture: &'a Mixture,
 }
 
-pub fn run_trial(
-    scene: Scene,
-    config: &Config,
-    provider: Provider,
-    compute: Compute,
-    trial: u64,
-) -> Trial {
+pub fn run_trial(scene: Scene, config: &Config, provider: Provider, compute: Compute, trial: u64) -> Trial {
     run_trial_with(scene, config, provider, compute, trial, |_, u| u, |_, _| {})
 }
 

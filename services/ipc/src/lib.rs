@@ -7,7 +7,7 @@ pub mod em;
 pub mod losses;
 pub mod model;
 pub mod persist;
-pub mod train;
 mod provider;
+pub mod train;
 
 pub use provider::{Provider, ProviderKind};

@@ -48,7 +48,10 @@ pub struct GmIpc {
 }
 
 fn conv(i: usize, o: usize, device: &Device) -> Conv2d {
-    Conv2dConfig::new([i, o], [3, 3]).with_stride([2, 2]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(device)
+    Conv2dConfig::new([i, o], [3, 3])
+        .with_stride([2, 2])
+        .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+        .init(device)
 }
 
 impl GmIpc {
@@ -57,7 +60,7 @@ impl GmIpc {
         let flat = CHANNELS[3] * side * side;
         let k = arch.components;
         Self {
-            conv1: conv(1, CHANNELS[0], device),
+            conv1: conv(3, CHANNELS[0], device),
             conv2: conv(CHANNELS[0], CHANNELS[1], device),
             conv3: conv(CHANNELS[1], CHANNELS[2], device),
             conv4: conv(CHANNELS[2], CHANNELS[3], device),
@@ -76,9 +79,20 @@ impl GmIpc {
         self.components
     }
 
-    /// maps [B, 1, G, G] (0/1), states [B, STATE_FEATURES] -> the mixture.
+    /// maps [B, 1, G, G] (0/1), states [B, STATE_FEATURES] -> the mixture. Two coordinate
+    /// channels (x and y of each cell centre in [-1, 1]) join the map, so the encoder can tell
+    /// where things are, which the means need.
     pub fn forward(&self, maps: Tensor<4>, states: Tensor<2>) -> MixtureTensors {
-        let x = self.relu.forward(self.conv1.forward(maps));
+        let [b, _, g, _] = maps.dims();
+        let device = maps.device();
+        let ramp = Tensor::<1, Int>::arange(0..g as i64, &device)
+            .float()
+            .add_scalar(0.5)
+            .mul_scalar(2.0 / g as f64)
+            .sub_scalar(1.0);
+        let xs = ramp.clone().reshape([1, 1, 1, g]).expand([b, 1, g, g]);
+        let ys = ramp.reshape([1, 1, g, 1]).expand([b, 1, g, g]);
+        let x = self.relu.forward(self.conv1.forward(Tensor::cat(vec![maps, xs, ys], 1)));
         let x = self.relu.forward(self.conv2.forward(x));
         let x = self.relu.forward(self.conv3.forward(x));
         let x = self.relu.forward(self.conv4.forward(x));

@@ -46,14 +46,20 @@ pub fn save(model: &GmIpc, info: &ModelInfo, weights: &Path) -> Result<(), Strin
 
 pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), String> {
     let side = sidecar_path(weights);
-    let text = std::fs::read_to_string(&side).map_err(|e| format!("cannot read the model sidecar {}: {e}", side.display()))?;
-    let info: ModelInfo =
-        serde_json::from_str(&text).map_err(|e| format!("{} is not a gmipc model sidecar: {e}", side.display()))?;
+    let text = std::fs::read_to_string(&side)
+        .map_err(|e| format!("cannot read the model sidecar {}: {e}", side.display()))?;
+    let info: ModelInfo = serde_json::from_str(&text)
+        .map_err(|e| format!("{} is not a gmipc model sidecar: {e}", side.display()))?;
     if info.format != FORMAT {
         return Err(format!("{}: format {:?}, this gmipc reads {FORMAT:?}", side.display(), info.format));
     }
     let a = info.architecture;
-    if a.components == 0 || a.components > shared_types::limits::K_MAX || a.grid == 0 || a.grid % 16 != 0 || a.fusion == 0 {
+    if a.components == 0
+        || a.components > shared_types::limits::K_MAX
+        || a.grid == 0
+        || a.grid % 16 != 0
+        || a.fusion == 0
+    {
         return Err(format!("{}: architecture {a:?} is not one this gmipc builds", side.display()));
     }
     let bytes = std::fs::read(weights).map_err(|e| format!("cannot read {}: {e}", weights.display()))?;
@@ -63,7 +69,12 @@ pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), Strin
         .load_from(&mut SafetensorsStore::from_bytes(Some(bytes)))
         .map_err(|e| format!("{} is not a GM-IPC model of {a:?}: {e}", weights.display()))?;
     if !result.missing.is_empty() || !result.errors.is_empty() {
-        return Err(format!("{}: missing {:?}, errors {:?}", weights.display(), result.missing, result.errors));
+        return Err(format!(
+            "{}: missing {:?}, errors {:?}",
+            weights.display(),
+            result.missing,
+            result.errors
+        ));
     }
     Ok((model, info))
 }

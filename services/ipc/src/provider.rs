@@ -40,7 +40,15 @@ impl Learned {
             *d = c as f32;
         }
         let r = &header.robot;
-        let s = state_features(&[r.position[0], r.position[1], r.velocity[0], r.velocity[1], r.goal[0], r.goal[1], r.heading]);
+        let s = state_features(&[
+            r.position[0],
+            r.position[1],
+            r.velocity[0],
+            r.velocity[1],
+            r.goal[0],
+            r.goal[1],
+            r.heading,
+        ]);
         let maps = Tensor::<4>::from_data(TensorData::new(input, [1, 1, self.grid, self.grid]), &self.device);
         let states = Tensor::<2>::from_data(TensorData::new(s.to_vec(), [1, STATE_FEATURES]), &self.device);
         let m = self.model.forward(maps, states);
@@ -101,7 +109,9 @@ impl FromStr for ProviderKind {
             path if path.ends_with(".safetensors") || std::path::Path::new(path).is_file() => {
                 Ok(ProviderKind::Model(path.into()))
             }
-            other => Err(format!("unknown mixture provider {other:?}: expected em, oracle or a .safetensors model file")),
+            other => Err(format!(
+                "unknown mixture provider {other:?}: expected em, oracle or a .safetensors model file"
+            )),
         }
     }
 }

@@ -33,6 +33,10 @@ pub struct TrainOptions {
     pub points: usize,
     pub free_cells: usize,
     pub seed: u64,
+    /// Random symmetries of the square arena (rotations by 90 degrees, reflections) and
+    /// whole-cell shifts of up to this many cells, applied alike to map, state, V_t and free
+    /// cells of each training sample; 0 cells and no symmetry when negative.
+    pub augment_shift: i32,
 }
 
 impl Default for TrainOptions {
@@ -51,6 +55,7 @@ impl Default for TrainOptions {
             points: 192,
             free_cells: 192,
             seed: 0,
+            augment_shift: 16,
         }
     }
 }
@@ -76,9 +81,70 @@ pub struct Batch {
     pub free_mask: Tensor<2>,
 }
 
+/// One of the 8 symmetries of the square (rotation by `rot` quarter turns after an optional
+/// reflection in x) followed by a shift in metres.
+#[derive(Clone, Copy)]
+struct Transform {
+    flip: bool,
+    rot: u8,
+    shift: [f32; 2],
+}
+
+impl Transform {
+    const IDENTITY: Transform = Transform { flip: false, rot: 0, shift: [0.0, 0.0] };
+
+    fn vector(&self, v: [f32; 2]) -> [f32; 2] {
+        let [mut x, y] = v;
+        if self.flip {
+            x = -x;
+        }
+        match self.rot % 4 {
+            0 => [x, y],
+            1 => [-y, x],
+            2 => [-x, -y],
+            _ => [y, -x],
+        }
+    }
+
+    fn point(&self, p: [f32; 2]) -> [f32; 2] {
+        let q = self.vector(p);
+        [q[0] + self.shift[0], q[1] + self.shift[1]]
+    }
+
+    fn heading(&self, h: f32) -> f32 {
+        let v = self.vector([h.cos(), h.sin()]);
+        v[1].atan2(v[0])
+    }
+}
+
+/// Cell index of a world point on the G x G grid over [-5, 5]^2, if inside.
+fn cell_index(p: [f32; 2], g: usize) -> Option<usize> {
+    let cs = 10.0 / g as f32;
+    let (i, j) = (((p[0] + 5.0) / cs).floor(), ((p[1] + 5.0) / cs).floor());
+    (i >= 0.0 && j >= 0.0 && (i as usize) < g && (j as usize) < g).then(|| j as usize * g + i as usize)
+}
+
 /// Tensors of the steps `idx` of `split`: V_t and free cells subsampled (with `rng`) to the
-/// option's counts, padded and masked.
-pub fn batch(split: &Split, idx: &[usize], opts: &TrainOptions, rng: &mut impl Rng, device: &Device) -> Batch {
+/// option's counts, padded and masked; with `augment`, each sample under a random symmetry
+/// and shift.
+pub fn batch(
+    split: &Split,
+    idx: &[usize],
+    opts: &TrainOptions,
+    rng: &mut impl Rng,
+    device: &Device,
+) -> Batch {
+    batch_with(split, idx, opts, rng, device, false)
+}
+
+pub fn batch_with(
+    split: &Split,
+    idx: &[usize],
+    opts: &TrainOptions,
+    rng: &mut impl Rng,
+    device: &Device,
+    augment: bool,
+) -> Batch {
     let (b, g) = (idx.len(), split.width);
     let cells = split.cells();
     let (np, nf) = (opts.points, opts.free_cells);
@@ -90,15 +156,28 @@ pub fn batch(split: &Split, idx: &[usize], opts: &TrainOptions, rng: &mut impl R
     let mut free_map = vec![0u8; cells];
     let cs = 10.0 / g as f32;
     for (j, &n) in idx.iter().enumerate() {
+        let tf = if augment && opts.augment_shift >= 0 {
+            let s = opts.augment_shift;
+            let shift = [rng.random_range(-s..=s) as f32 * cs, rng.random_range(-s..=s) as f32 * cs];
+            Transform { flip: rng.random(), rot: rng.random_range(0..4), shift }
+        } else {
+            Transform::IDENTITY
+        };
         split.map(n, &mut map);
-        for (d, &c) in maps[j * cells..(j + 1) * cells].iter_mut().zip(&map) {
-            *d = c as f32;
+        let out = &mut maps[j * cells..(j + 1) * cells];
+        for (c, _) in map.iter().enumerate().filter(|(_, v)| **v == 1) {
+            let centre = [-5.0 + ((c % g) as f32 + 0.5) * cs, -5.0 + ((c / g) as f32 + 0.5) * cs];
+            if let Some(d) = cell_index(tf.point(centre), g) {
+                out[d] = 1.0;
+            }
         }
-        states.extend(state_features(&split.states[n]));
+        let st = &split.states[n];
+        let (p, v, goal) = (tf.point([st[0], st[1]]), tf.vector([st[2], st[3]]), tf.point([st[4], st[5]]));
+        states.extend(state_features(&[p[0], p[1], v[0], v[1], goal[0], goal[1], tf.heading(st[6])]));
         let truth = split.truth(n);
         for k in 0..np.min(truth.len()) {
             let p = if truth.len() <= np { truth[k] } else { truth[rng.random_range(0..truth.len())] };
-            pts[(j * np + k) * 2..(j * np + k) * 2 + 2].copy_from_slice(&p);
+            pts[(j * np + k) * 2..(j * np + k) * 2 + 2].copy_from_slice(&tf.point(p));
             pmask[j * np + k] = 1.0;
         }
         // Hard negatives: free cells within 1.5 m of the obstacle points.
@@ -109,7 +188,10 @@ pub fn batch(split: &Split, idx: &[usize], opts: &TrainOptions, rng: &mut impl R
         let near: Vec<[f32; 2]> = (0..cells)
             .filter(|&c| free_map[c] == 1)
             .map(|c| [-5.0 + ((c % g) as f32 + 0.5) * cs, -5.0 + ((c / g) as f32 + 0.5) * cs])
-            .filter(|p| p[0] >= lo[0] - 1.5 && p[0] <= hi[0] + 1.5 && p[1] >= lo[1] - 1.5 && p[1] <= hi[1] + 1.5)
+            .filter(|p| {
+                p[0] >= lo[0] - 1.5 && p[0] <= hi[0] + 1.5 && p[1] >= lo[1] - 1.5 && p[1] <= hi[1] + 1.5
+            })
+            .map(|p| tf.point(p))
             .collect();
         for k in 0..nf.min(near.len()) {
             let p = if near.len() <= nf { near[k] } else { near[rng.random_range(0..near.len())] };
@@ -138,7 +220,9 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
         total = total + nll(&m, b.points.clone(), b.point_mask.clone()).mean() * opts.alpha;
     }
     if opts.beta > 0.0 {
-        total = total + empty(&m, b.free.clone(), b.free_mask.clone(), tau, opts.smoothing, opts.focal_gamma).mean() * opts.beta;
+        total = total
+            + empty(&m, b.free.clone(), b.free_mask.clone(), tau, opts.smoothing, opts.focal_gamma).mean()
+                * opts.beta;
     }
     (total, incl)
 }
@@ -171,19 +255,27 @@ pub fn train(
     mut progress: impl FnMut(&EpochLog),
 ) -> Result<(GmIpc, Vec<EpochLog>), String> {
     if train.steps() == 0 || val.steps() == 0 {
-        return Err(format!("need training and validation samples (have {} and {})", train.steps(), val.steps()));
+        return Err(format!(
+            "need training and validation samples (have {} and {})",
+            train.steps(),
+            val.steps()
+        ));
     }
     if train.width != arch.grid || train.height != arch.grid {
-        return Err(format!("the data's grid is {} x {}, the model's {}", train.width, train.height, arch.grid));
+        return Err(format!(
+            "the data's grid is {} x {}, the model's {}",
+            train.width, train.height, arch.grid
+        ));
     }
     let ad = device.clone().autodiff();
     ad.seed(opts.seed);
     let mut model = GmIpc::new(arch, &ad);
     let mut optim = AdamConfig::new().init();
     let per_epoch = train.steps().div_ceil(opts.batch);
-    let mut sched = CosineAnnealingLrSchedulerConfig::new(opts.learning_rate, (per_epoch * opts.epochs).max(1))
-        .with_min_lr(opts.learning_rate * 0.01)
-        .init()?;
+    let mut sched =
+        CosineAnnealingLrSchedulerConfig::new(opts.learning_rate, (per_epoch * opts.epochs).max(1))
+            .with_min_lr(opts.learning_rate * 0.01)
+            .init()?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
     let mut logs = Vec::new();
     let mut best: Option<(f64, GmIpc)> = None;
@@ -194,7 +286,7 @@ pub fn train(
         order.shuffle(&mut rng);
         let (mut loss_sum, mut incl_sum, mut lr) = (0.0, 0.0, opts.learning_rate);
         for chunk in order.chunks(opts.batch) {
-            let b = batch(train, chunk, opts, &mut rng, &ad);
+            let b = batch_with(train, chunk, opts, &mut rng, &ad, true);
             let (total, incl) = losses(&model, &b, opts);
             let (t, i) = (value(total.clone().inner()), value(incl.inner()));
             if !t.is_finite() {

@@ -1,0 +1,71 @@
+//! Paper Sec. IV-C metrics on hand: inclusion of V_t in the union of the confidence ellipses,
+//! stepwise validity, and Wilson intervals for rates.
+
+use shared_types::{Component, Point2};
+
+/// Fraction of `points` inside the union of the `tau`-ellipses of `components` (1 when there
+/// are no points: nothing to cover).
+pub fn inclusion_rate(components: &[Component], points: &[Point2], tau: f64) -> f64 {
+    if points.is_empty() {
+        return 1.0;
+    }
+    let inv: Vec<([f64; 2], [f64; 3])> = components
+        .iter()
+        .map(|c| {
+            let [xx, xy, yy] = c.cov.map(|v| v as f64);
+            let det = xx * yy - xy * xy;
+            (c.mean.map(|v| v as f64), [yy / det, -xy / det, xx / det])
+        })
+        .collect();
+    let inside = points
+        .iter()
+        .filter(|p| {
+            inv.iter().any(|(m, i)| {
+                let (dx, dy) = (p.x as f64 - m[0], p.y as f64 - m[1]);
+                i[0] * dx * dx + 2.0 * i[1] * dx * dy + i[2] * dy * dy <= tau
+            })
+        })
+        .count();
+    inside as f64 / points.len() as f64
+}
+
+/// 95 % Wilson score interval of `successes` out of `n`.
+pub fn wilson(successes: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (z, n, p) = (1.959964, n as f64, successes as f64 / n as f64);
+    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let half = z * ((p * (1.0 - p) + z * z / (4.0 * n)) / n).sqrt() / (1.0 + z * z / n);
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_circle_inside_a_square_of_points() {
+        // Unit-variance component, tau = 1: the unit disk. A lattice over [-1, 1]^2 has
+        // pi/4 of its points inside.
+        let c = [Component { mean: [0.0, 0.0], cov: [1.0, 0.0, 1.0], weight: 1.0 }];
+        let n = 400;
+        let pts: Vec<Point2> = (0..n * n)
+            .map(|k| Point2 {
+                x: -1.0 + 2.0 * ((k % n) as f32 + 0.5) / n as f32,
+                y: -1.0 + 2.0 * ((k / n) as f32 + 0.5) / n as f32,
+            })
+            .collect();
+        let r = inclusion_rate(&c, &pts, 1.0);
+        assert!((r - std::f64::consts::FRAC_PI_4).abs() < 2e-3, "{r}");
+        assert_eq!(inclusion_rate(&[], &pts, 5.99), 0.0);
+        assert_eq!(inclusion_rate(&c, &[], 5.99), 1.0);
+    }
+
+    #[test]
+    fn wilson_intervals() {
+        let [lo, hi] = wilson(19, 20);
+        assert!((lo - 0.7639).abs() < 1e-3 && (hi - 0.9911).abs() < 1e-3, "{lo} {hi}");
+        assert_eq!(wilson(0, 0), [0.0, 1.0]);
+    }
+}

@@ -1,0 +1,141 @@
+//! Training drives the inclusion loss down on a few samples; a saved model reloads to the same
+//! outputs; corrupt or foreign model files are clear errors.
+
+use burn::prelude::*;
+use gmipc_ipc::dataset::Split;
+use gmipc_ipc::model::{Architecture, GmIpc};
+use gmipc_ipc::persist::{self, ModelInfo};
+use gmipc_ipc::train::{TrainOptions, batch, evaluate, train};
+use rand::SeedableRng;
+
+const GRID: usize = 32;
+
+/// A few synthetic samples: a square obstacle whose cells are set in the map and whose V_t is
+/// a lattice over it; free cells everywhere else.
+fn split(n: usize, shift: f32) -> Split {
+    let mut s = Split::new(GRID, GRID);
+    let cs = 10.0 / GRID as f32;
+    for k in 0..n {
+        let cx = -2.0 + k as f32 * 0.8 + shift;
+        let mut map = vec![0u8; GRID * GRID];
+        let mut free = vec![1u8; GRID * GRID];
+        let mut truth = Vec::new();
+        for j in 0..GRID {
+            for i in 0..GRID {
+                let (x, y) = (-5.0 + (i as f32 + 0.5) * cs, -5.0 + (j as f32 + 0.5) * cs);
+                let inside = (x - cx).abs() < 0.6 && (y - 1.0).abs() < 0.4;
+                if inside {
+                    map[j * GRID + i] = 1;
+                    truth.push([x, y]);
+                }
+                if (x - cx).abs() < 0.6 + cs && (y - 1.0).abs() < 0.4 + cs {
+                    free[j * GRID + i] = 0;
+                }
+            }
+        }
+        let t = s.push_trial(k as u64, &free);
+        s.push_step(t, &map, [cx, -3.0, 0.0, 0.3, cx, 4.0, 1.57], truth);
+    }
+    s
+}
+
+fn opts() -> TrainOptions {
+    TrainOptions {
+        components: 2,
+        epochs: 40,
+        batch: 4,
+        patience: 40,
+        points: 64,
+        free_cells: 64,
+        seed: 3,
+        ..TrainOptions::default()
+    }
+}
+
+fn arch() -> Architecture {
+    Architecture { components: 2, grid: GRID, fusion: 32 }
+}
+
+#[test]
+fn a_tiny_training_run_drives_the_inclusion_loss_down() {
+    let data = split(6, 0.0);
+    let device = Device::flex();
+    device.seed(3);
+    let untrained = evaluate(&GmIpc::new(&arch(), &device), &data, &opts(), &device);
+    let (model, logs) = train(&data, &data, &opts(), &arch(), &device, |_| {}).unwrap();
+    let trained = evaluate(&model, &data, &opts(), &device);
+    assert!(logs.len() >= 2);
+    assert!(trained < 0.5 * untrained, "inclusion loss {untrained} -> {trained}");
+}
+
+fn outputs(model: &GmIpc, device: &Device) -> Vec<f32> {
+    let data = split(3, 0.3);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let b = batch(&data, &[0, 1, 2], &opts(), &mut rng, device);
+    let m = model.forward(b.maps, b.states);
+    [m.means, m.covs]
+        .into_iter()
+        .flat_map(|t| t.into_data().try_into_vec_as::<f32>().unwrap())
+        .chain(m.weights.into_data().try_into_vec_as::<f32>().unwrap())
+        .collect()
+}
+
+fn info() -> ModelInfo {
+    ModelInfo {
+        format: persist::FORMAT.into(),
+        architecture: arch(),
+        rho: 0.95,
+        smoothing: 1.0,
+        name: "test".into(),
+        trained_on: "synthetic".into(),
+        options: serde_json::Value::Null,
+        val_inclusion: 0.0,
+    }
+}
+
+fn dir(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("gmipc-model-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn a_saved_model_reloads_to_identical_outputs() {
+    let device = Device::flex();
+    device.seed(5);
+    let model = GmIpc::new(&arch(), &device);
+    let before = outputs(&model, &device);
+    let path = dir("roundtrip").join("m.safetensors");
+    persist::save(&model, &info(), &path).unwrap();
+    let (loaded, read) = persist::load(&path, &device).unwrap();
+    assert_eq!(read, info());
+    assert_eq!(outputs(&loaded, &device), before);
+}
+
+#[test]
+fn corrupt_and_foreign_model_files_are_clear_errors() {
+    let device = Device::flex();
+    let model = GmIpc::new(&arch(), &device);
+    let d = dir("corrupt");
+    let path = d.join("m.safetensors");
+    persist::save(&model, &info(), &path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let e = persist::load(&path, &device).unwrap_err();
+    assert!(e.contains("m.safetensors"), "{e}");
+
+    // A safetensors file of something else (a dataset split).
+    std::fs::write(&path, split(1, 0.0).to_safetensors()).unwrap();
+    assert!(persist::load(&path, &device).unwrap_err().contains("not a GM-IPC model"));
+
+    // Weights of another architecture under a sidecar that claims this one.
+    let other = GmIpc::new(&Architecture { components: 3, ..arch() }, &device);
+    persist::save(&other, &info(), &path).unwrap();
+    assert!(persist::load(&path, &device).is_err());
+
+    std::fs::write(persist::sidecar_path(&path), b"{ nope").unwrap();
+    assert!(persist::load(&path, &device).unwrap_err().contains("sidecar"));
+    std::fs::remove_file(persist::sidecar_path(&path)).unwrap();
+    assert!(persist::load(&path, &device).unwrap_err().contains("sidecar"));
+}
