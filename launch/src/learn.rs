@@ -52,6 +52,12 @@ pub struct TrainArgs {
     no_empty: bool,
     #[arg(long, default_value_t = 12)]
     epochs: usize,
+    /// Weight of the NLL term (default 0.05).
+    #[arg(long)]
+    alpha: Option<f64>,
+    /// Weight of the empty-space penalty (default 1.0).
+    #[arg(long)]
+    beta: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Weights file to write (.safetensors); its .json sidecar and .train.csv log go beside it.
@@ -170,8 +176,8 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     let opts = TrainOptions {
         components: args.components,
         epochs: args.epochs,
-        alpha: if args.no_nll { 0.0 } else { TrainOptions::default().alpha },
-        beta: if args.no_empty { 0.0 } else { TrainOptions::default().beta },
+        alpha: if args.no_nll { 0.0 } else { args.alpha.unwrap_or(TrainOptions::default().alpha) },
+        beta: if args.no_empty { 0.0 } else { args.beta.unwrap_or(TrainOptions::default().beta) },
         seed: args.seed,
         ..TrainOptions::default()
     };
@@ -231,7 +237,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         name,
         trained_on: format!("{} ({})", args.data.display(), manifest.scenario),
         options: serde_json::to_value(&opts).unwrap_or_default(),
-        val_inclusion: best,
+        val_inclusion: Some(best),
     };
     persist::save(&model, &info, &args.out).map_err(Failure::runtime)?;
     let log_path = args.out.with_extension("train.csv");

@@ -83,12 +83,12 @@ pub fn run(args: Args) -> Result<(), Failure> {
     };
     let provider = match args.ipc.as_str() {
         "em" | "oracle" => args.ipc.clone(),
-        other if Path::new(other).exists() => {
-            return Err(Failure::input(format!(
-                "--ipc {other}: learned models are served once GM-IPC training lands; use em or oracle"
-            )));
+        file => {
+            // Load it once here, so a bad file fails before any stage starts.
+            let kind: gmipc_ipc::ProviderKind = file.parse().map_err(|e| Failure::input(format!("--ipc: {e}")))?;
+            gmipc_ipc::Provider::new(kind, &config).map_err(|e| Failure::input(format!("--ipc: {e}")))?;
+            std::fs::canonicalize(file).map(|p| p.display().to_string()).unwrap_or_else(|_| file.to_owned())
         }
-        other => return Err(Failure::input(format!("--ipc {other:?}: expected em, oracle or a model file"))),
     };
     let stages =
         pipeline::load(args.pipeline.as_deref(), &args.stages).map_err(|e| Failure::input(e.to_string()))?;

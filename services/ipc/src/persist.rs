@@ -26,7 +26,8 @@ pub struct ModelInfo {
     pub name: String,
     pub trained_on: String,
     pub options: serde_json::Value,
-    pub val_inclusion: f64,
+    /// Best validation inclusion loss, when trained.
+    pub val_inclusion: Option<f64>,
 }
 
 /// `model.safetensors` -> `model.json`.

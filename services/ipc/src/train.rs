@@ -180,22 +180,31 @@ pub fn batch_with(
             pts[(j * np + k) * 2..(j * np + k) * 2 + 2].copy_from_slice(&tf.point(p));
             pmask[j * np + k] = 1.0;
         }
-        // Hard negatives: free cells within 1.5 m of the obstacle points.
+        // Half hard negatives (free cells within 1.5 m of the obstacle points), half from the
+        // whole arena, so no component can park in free space far from the obstacles.
         split.free_of(n, &mut free_map);
         let (lo, hi) = truth.iter().fold(([f32::MAX; 2], [f32::MIN; 2]), |(lo, hi), p| {
             ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
         });
-        let near: Vec<[f32; 2]> = (0..cells)
-            .filter(|&c| free_map[c] == 1)
-            .map(|c| [-5.0 + ((c % g) as f32 + 0.5) * cs, -5.0 + ((c / g) as f32 + 0.5) * cs])
-            .filter(|p| {
+        let centre = |c: usize| [-5.0 + ((c % g) as f32 + 0.5) * cs, -5.0 + ((c / g) as f32 + 0.5) * cs];
+        let all_free: Vec<usize> = (0..cells).filter(|&c| free_map[c] == 1).collect();
+        let close: Vec<usize> = all_free
+            .iter()
+            .copied()
+            .filter(|&c| {
+                let p = centre(c);
                 p[0] >= lo[0] - 1.5 && p[0] <= hi[0] + 1.5 && p[1] >= lo[1] - 1.5 && p[1] <= hi[1] + 1.5
             })
-            .map(|p| tf.point(p))
             .collect();
-        for k in 0..nf.min(near.len()) {
-            let p = if near.len() <= nf { near[k] } else { near[rng.random_range(0..near.len())] };
-            free[(j * nf + k) * 2..(j * nf + k) * 2 + 2].copy_from_slice(&p);
+        let mut near: Vec<[f32; 2]> = Vec::with_capacity(nf);
+        for (pool, want) in [(&close, nf / 2), (&all_free, nf - nf / 2)] {
+            for k in 0..want.min(pool.len()) {
+                let c = if pool.len() <= want { pool[k] } else { pool[rng.random_range(0..pool.len())] };
+                near.push(tf.point(centre(c)));
+            }
+        }
+        for (k, p) in near.iter().enumerate() {
+            free[(j * nf + k) * 2..(j * nf + k) * 2 + 2].copy_from_slice(p);
             fmask[j * nf + k] = 1.0;
         }
     }

@@ -89,7 +89,7 @@ fn info() -> ModelInfo {
         name: "test".into(),
         trained_on: "synthetic".into(),
         options: serde_json::Value::Null,
-        val_inclusion: 0.0,
+        val_inclusion: None,
     }
 }
 

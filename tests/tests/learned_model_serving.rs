@@ -1,0 +1,69 @@
+//! `gmipc run --ipc MODEL_FILE` serves a GM-IPC network in the ipc stage; a bad model file is a
+//! one-line input error before any stage starts.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use gmipc_ipc::model::{Architecture, GmIpc};
+use gmipc_ipc::persist::{self, ModelInfo};
+
+fn gmipc() -> PathBuf {
+    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("gmipc");
+    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
+    path
+}
+
+fn model_file(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gmipc-serve-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("untrained.safetensors");
+    let device = burn::prelude::Device::flex();
+    device.seed(1);
+    let arch = Architecture { components: 3, grid: 128, fusion: 64 };
+    let info = ModelInfo {
+        format: persist::FORMAT.into(),
+        architecture: arch,
+        rho: 0.95,
+        smoothing: 1.0,
+        name: "untrained".into(),
+        trained_on: "nothing".into(),
+        options: serde_json::Value::Null,
+        val_inclusion: None,
+    };
+    persist::save(&GmIpc::new(&arch, &device), &info, &path).unwrap();
+    path
+}
+
+#[test]
+fn a_model_file_is_served_by_the_ipc_stage() {
+    let model = model_file("ok");
+    let out = model.with_file_name("run");
+    let o = Command::new(gmipc())
+        .args(["run", "--scenario", "chair", "--seed", "3", "--steps", "90", "--ipc", model.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["ipc"].as_str().unwrap().ends_with("untrained.safetensors"), "{summary}");
+    assert!(summary["steps"].as_u64().unwrap() > 20, "{summary}");
+    let csv = std::fs::read_to_string(out.join("steps.csv")).unwrap();
+    let with_barriers = csv.lines().skip(1).filter(|l| l.split(',').nth(6).is_some_and(|c| c != "0")).count();
+    assert!(with_barriers > 0, "the network's components reached the planner");
+}
+
+#[test]
+fn a_truncated_model_file_is_a_clear_error() {
+    let model = model_file("bad");
+    let bytes = std::fs::read(&model).unwrap();
+    std::fs::write(&model, &bytes[..bytes.len() / 3]).unwrap();
+    let out = model.with_file_name("run");
+    let o = Command::new(gmipc())
+        .args(["run", "--scenario", "chair", "--ipc", model.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("untrained.safetensors") && !err.contains("panicked"), "{err}");
+    assert!(!out.join("pids.json").exists(), "no stage started");
+}
