@@ -20,6 +20,21 @@ pub enum Bench {
     /// Perception: time per frame from camera cloud to occupancy map (clustering, boxes, error
     /// model, rasterization on the compute adapter in use), on simulator frames.
     Perception(PerceptionArgs),
+    /// Training step throughput (forward + backward + Adam, batch 16, 128 x 128 maps) and
+    /// single-map inference time of the GM-IPC network on burn-flex.
+    Train(TrainBenchArgs),
+}
+
+#[derive(clap::Args)]
+pub struct TrainBenchArgs {
+    /// Training steps to time (after 3 warm-up steps).
+    #[arg(long, default_value_t = 30)]
+    steps: usize,
+    #[arg(long, default_value_t = 7)]
+    components: usize,
+    /// Write train.json into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -74,6 +89,7 @@ pub fn run(bench: Bench) -> Result<(), Failure> {
         Bench::Camera(a) => camera(a),
         Bench::Planner(a) => planner(a),
         Bench::Perception(a) => perception(a),
+        Bench::Train(a) => train_bench(a),
     }
 }
 
@@ -234,6 +250,102 @@ fn perception(args: PerceptionArgs) -> Result<(), Failure> {
             "adapter": adapter.name, "adapter_kind": adapter.kind.as_str(),
             "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max } });
         let path = dir.join("perception.json");
+        write_json(&path, &doc)
+            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    }
+    Ok(())
+}
+
+/// A synthetic split: one random box obstacle per sample, its cells set and its lattice as V_t.
+fn synthetic_split(n: usize, grid: usize) -> gmipc_ipc::dataset::Split {
+    use rand::Rng;
+    let mut rng = rng_for(5, 11, 0);
+    let mut s = gmipc_ipc::dataset::Split::new(grid, grid);
+    let cs = 10.0 / grid as f32;
+    for _ in 0..n {
+        let (cx, cy, hx, hy) = (
+            rng.random_range(-3.0..3.0f32),
+            rng.random_range(-3.0..3.0f32),
+            rng.random_range(0.2..1.0f32),
+            rng.random_range(0.2..1.0f32),
+        );
+        let mut map = vec![0u8; grid * grid];
+        let mut free = vec![1u8; grid * grid];
+        let mut truth = Vec::new();
+        for j in 0..grid {
+            for i in 0..grid {
+                let (x, y) = (-5.0 + (i as f32 + 0.5) * cs, -5.0 + (j as f32 + 0.5) * cs);
+                if (x - cx).abs() < hx && (y - cy).abs() < hy {
+                    map[j * grid + i] = u8::from(rng.random_bool(0.7));
+                    truth.push([x, y]);
+                    free[j * grid + i] = 0;
+                }
+            }
+        }
+        let t = s.push_trial(0, &free);
+        s.push_step(t, &map, [cx, cy - 3.0, 0.0, 0.4, cx, 4.5, 1.57], truth);
+    }
+    s
+}
+
+fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
+    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::prelude::*;
+    use gmipc_ipc::model::{Architecture, GmIpc};
+    use gmipc_ipc::train::{TrainOptions, batch_with, losses};
+    if args.steps == 0 || args.components == 0 || args.components > shared_types::limits::K_MAX {
+        return Err(Failure::input("--steps must be at least 1 and --components 1..=8"));
+    }
+    let opts = TrainOptions { components: args.components, ..TrainOptions::default() };
+    let arch = Architecture { components: args.components, grid: 128, fusion: 256 };
+    let split = synthetic_split(64, 128);
+    let device = Device::flex().autodiff();
+    device.seed(1);
+    let mut model = GmIpc::new(&arch, &device);
+    let mut optim = AdamConfig::new().init();
+    let mut rng = rng_for(1, 12, 0);
+    let mut ms = Vec::new();
+    for k in 0..args.steps + 3 {
+        let idx: Vec<usize> = (0..opts.batch).map(|i| (k * opts.batch + i) % split.steps()).collect();
+        let t0 = Instant::now();
+        let b = batch_with(&split, &idx, &opts, &mut rng, &device, true);
+        let (total, _) = losses(&model, &b, &opts);
+        let grads = GradientsParams::from_grads(total.backward(), &model);
+        model = optim.step(1e-3, model, grads);
+        if k >= 3 {
+            ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let [p50, p90, p99, _] = percentiles(&mut ms);
+    let samples = opts.batch as f64 / (p50 / 1e3);
+    // Inference as the ipc stage runs it: one map, plain device, no autodiff.
+    let plain = Device::flex();
+    let infer_model = model.valid();
+    let mut inf = Vec::new();
+    for k in 0..210 {
+        let b = batch_with(&split, &[k % split.steps()], &opts, &mut rng, &plain, false);
+        let t0 = Instant::now();
+        let m = infer_model.forward(b.maps, b.states);
+        let _ = m.weights.into_data();
+        if k >= 10 {
+            inf.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    let [i50, i90, i99, _] = percentiles(&mut inf);
+    println!("GM-IPC network, K = {}, 128 x 128 maps, burn-flex on the CPU", args.components);
+    println!(
+        "  training step (batch {}, forward + backward + Adam, incl. batch assembly): p50 {p50:.1} ms, p90 {p90:.1} ms, p99 {p99:.1} ms",
+        opts.batch
+    );
+    println!("  throughput at p50: {samples:.0} samples/s");
+    println!("  inference, one map: p50 {i50:.3} ms, p90 {i90:.3} ms, p99 {i99:.3} ms");
+    if let Some(dir) = args.out {
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
+        let doc = json!({ "bench": "train", "backend": "flex", "components": args.components, "batch": opts.batch,
+            "train_step_ms": { "p50": p50, "p90": p90, "p99": p99 }, "samples_per_s": samples,
+            "inference_ms": { "p50": i50, "p90": i90, "p99": i99 } });
+        let path = dir.join("train.json");
         write_json(&path, &doc)
             .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
     }

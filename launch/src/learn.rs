@@ -52,6 +52,9 @@ pub struct TrainArgs {
     no_empty: bool,
     #[arg(long, default_value_t = 12)]
     epochs: usize,
+    /// Epochs without a better validation inclusion loss before stopping.
+    #[arg(long, default_value_t = 4)]
+    patience: usize,
     /// Weight of the NLL term (default 0.05).
     #[arg(long)]
     alpha: Option<f64>,
@@ -179,6 +182,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         alpha: if args.no_nll { 0.0 } else { args.alpha.unwrap_or(TrainOptions::default().alpha) },
         beta: if args.no_empty { 0.0 } else { args.beta.unwrap_or(TrainOptions::default().beta) },
         seed: args.seed,
+        patience: args.patience,
         ..TrainOptions::default()
     };
     let arch = Architecture { components: args.components, grid: train_split.width, fusion: 256 };

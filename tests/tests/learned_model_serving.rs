@@ -39,11 +39,24 @@ fn a_model_file_is_served_by_the_ipc_stage() {
     let model = model_file("ok");
     let out = model.with_file_name("run");
     let o = Command::new(gmipc())
-        .args(["run", "--scenario", "chair", "--seed", "3", "--steps", "90", "--ipc", model.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "run",
+            "--scenario",
+            "chair",
+            "--seed",
+            "3",
+            "--steps",
+            "90",
+            "--ipc",
+            model.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert!(summary["ipc"].as_str().unwrap().ends_with("untrained.safetensors"), "{summary}");
     assert!(summary["steps"].as_u64().unwrap() > 20, "{summary}");
     let csv = std::fs::read_to_string(out.join("steps.csv")).unwrap();
@@ -58,7 +71,15 @@ fn a_truncated_model_file_is_a_clear_error() {
     std::fs::write(&model, &bytes[..bytes.len() / 3]).unwrap();
     let out = model.with_file_name("run");
     let o = Command::new(gmipc())
-        .args(["run", "--scenario", "chair", "--ipc", model.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "run",
+            "--scenario",
+            "chair",
+            "--ipc",
+            model.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);

@@ -85,7 +85,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
         "em" | "oracle" => args.ipc.clone(),
         file => {
             // Load it once here, so a bad file fails before any stage starts.
-            let kind: gmipc_ipc::ProviderKind = file.parse().map_err(|e| Failure::input(format!("--ipc: {e}")))?;
+            let kind: gmipc_ipc::ProviderKind =
+                file.parse().map_err(|e| Failure::input(format!("--ipc: {e}")))?;
             gmipc_ipc::Provider::new(kind, &config).map_err(|e| Failure::input(format!("--ipc: {e}")))?;
             std::fs::canonicalize(file).map(|p| p.display().to_string()).unwrap_or_else(|_| file.to_owned())
         }
