@@ -11,17 +11,34 @@ use shared_types::Config;
 
 use crate::Failure;
 
+/// Which scene: a generated scenario or a scene file.
 #[derive(clap::Args)]
-pub struct Args {
+pub struct SceneArgs {
     /// Scenario to generate: chair, sofa, multi-sofa or mixed.
     #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
-    scenario: Option<Scenario>,
+    pub scenario: Option<Scenario>,
     /// Seed of the scenario's random layout and sizes.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub seed: u64,
     /// A scene file (TOML, obstacles box by box) instead of a generated scenario.
     #[arg(long, value_name = "FILE.toml")]
-    scene: Option<PathBuf>,
+    pub scene: Option<PathBuf>,
+}
+
+impl SceneArgs {
+    pub fn load(&self) -> Result<Scene, Failure> {
+        match (&self.scene, self.scenario) {
+            (Some(file), _) => Scene::load(file).map_err(|e| Failure::input(e.to_string())),
+            (None, Some(s)) => Ok(Scene::generate(s, self.seed)),
+            (None, None) => Err(Failure::input("give --scenario or --scene")),
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    scene: SceneArgs,
     /// Pipeline config (camera, robot, grid) to use instead of the defaults.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -39,11 +56,7 @@ pub fn load_config(path: &Option<PathBuf>) -> Result<Config, Failure> {
 
 pub fn run(args: Args) -> Result<(), Failure> {
     let config = load_config(&args.config)?;
-    let scene = match (&args.scene, args.scenario) {
-        (Some(file), _) => Scene::load(file).map_err(|e| Failure::input(e.to_string()))?,
-        (None, Some(s)) => Scene::generate(s, args.seed),
-        (None, None) => return Err(Failure::input("give --scenario or --scene")),
-    };
+    let scene = args.scene.load()?;
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", args.out.display())))?;
 

@@ -13,7 +13,6 @@ use std::time::{Duration, Instant};
 use gmipc_eval::plots::trajectory_plot;
 use gmipc_eval::write::{atomic_write, write_json};
 use gmipc_sim::record::TrialResult;
-use gmipc_sim::{Scenario, Scene};
 use serde_json::json;
 
 use crate::Failure;
@@ -21,14 +20,8 @@ use children::{Stage, stop_all};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scenario: chair, sofa, multi-sofa or mixed.
-    #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
-    scenario: Option<Scenario>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// A scene file (TOML, obstacles box by box) instead of a scenario.
-    #[arg(long, value_name = "FILE.toml")]
-    scene: Option<PathBuf>,
+    #[command(flatten)]
+    which: crate::scene_cmd::SceneArgs,
     /// Mixture provider: em (EM over the map), oracle (ground truth: an upper bound).
     #[arg(long, default_value = "em", value_name = "em|oracle|MODEL_FILE")]
     ipc: String,
@@ -76,11 +69,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         config.run.max_steps = s;
         config.validate().map_err(|e| Failure::input(format!("--steps: {e}")))?;
     }
-    let scene = match (&args.scene, args.scenario) {
-        (Some(f), _) => Scene::load(f).map_err(|e| Failure::input(e.to_string()))?,
-        (None, Some(s)) => Scene::generate(s, args.seed),
-        (None, None) => return Err(Failure::input("give --scenario or --scene")),
-    };
+    let scene = args.which.load()?;
     let provider = match args.ipc.as_str() {
         "em" | "oracle" => args.ipc.clone(),
         file => {
@@ -111,13 +100,13 @@ pub fn run(args: Args) -> Result<(), Failure> {
         match name {
             "ipc" => a.extend(["--provider".to_owned(), provider.clone()]),
             "sim" => {
-                match &args.scene {
+                match &args.which.scene {
                     Some(f) => a.extend(["--scene".to_owned(), f.display().to_string()]),
                     None => a.extend([
                         "--scenario".to_owned(),
                         scene.scenario.clone(),
                         "--seed".to_owned(),
-                        args.seed.to_string(),
+                        args.which.seed.to_string(),
                     ]),
                 }
                 a.extend([

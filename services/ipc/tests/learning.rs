@@ -42,6 +42,8 @@ fn split(n: usize, shift: f32) -> Split {
 fn opts() -> TrainOptions {
     TrainOptions {
         components: 2,
+        // No augmentation: the point is fitting these few samples.
+        augment_shift: -1,
         epochs: 40,
         batch: 4,
         patience: 40,

@@ -6,6 +6,7 @@ use rand::Rng;
 use shared_types::config::CameraConfig;
 use shared_types::{CameraPose, Intrinsics, Point};
 
+use crate::geometry::slab_hit;
 use crate::scene::Scene;
 
 /// What the camera saw in one frame.
@@ -35,24 +36,7 @@ impl PreparedBox {
         let (c, s) = (self.cos, self.sin);
         let o = [c * d.x + s * d.y, -s * d.x + c * d.y, d.z];
         let v = [c * dir.x + s * dir.y, -s * dir.x + c * dir.y, dir.z];
-        let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
-        for k in 0..3 {
-            let h = self.half[k];
-            if v[k].abs() < 1e-12 {
-                if o[k].abs() > h {
-                    return None;
-                }
-                continue;
-            }
-            let inv = 1.0 / v[k];
-            let (a, b) = ((-h - o[k]) * inv, (h - o[k]) * inv);
-            t0 = t0.max(a.min(b));
-            t1 = t1.min(a.max(b));
-            if t0 > t1 {
-                return None;
-            }
-        }
-        (t0 > 0.0).then_some(t0)
+        slab_hit(o, v, self.half)
     }
 }
 

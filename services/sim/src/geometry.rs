@@ -35,26 +35,32 @@ impl Box3 {
         // Into the box frame: rotate by -yaw.
         let o = [c * d.x + s * d.y, -s * d.x + c * d.y, d.z];
         let v = [c * dir.x + s * dir.y, -s * dir.x + c * dir.y, dir.z];
-        let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
-        for k in 0..3 {
-            let h = self.half[k];
-            if v[k].abs() < 1e-12 {
-                if o[k].abs() > h {
-                    return None;
-                }
-                continue;
-            }
-            let inv = 1.0 / v[k];
-            let (a, b) = ((-h - o[k]) * inv, (h - o[k]) * inv);
-            let (a, b) = if a < b { (a, b) } else { (b, a) };
-            t0 = t0.max(a);
-            t1 = t1.min(b);
-            if t0 > t1 {
+        slab_hit(o, v, self.half)
+    }
+}
+
+/// Slab test of the ray `o + t v` against the axis-aligned box [-half, half] (box frame): the
+/// entry distance when the ray enters in front of its origin.
+#[inline]
+pub(crate) fn slab_hit(o: [f64; 3], v: [f64; 3], half: [f64; 3]) -> Option<f64> {
+    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for k in 0..3 {
+        let h = half[k];
+        if v[k].abs() < 1e-12 {
+            if o[k].abs() > h {
                 return None;
             }
+            continue;
         }
-        (t0 > 0.0).then_some(t0)
+        let inv = 1.0 / v[k];
+        let (a, b) = ((-h - o[k]) * inv, (h - o[k]) * inv);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+        if t0 > t1 {
+            return None;
+        }
     }
+    (t0 > 0.0).then_some(t0)
 }
 
 /// An oriented rectangle in the floor plane.
