@@ -35,6 +35,11 @@ pub struct ValidityArgs {
     seed: u64,
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// Who drives: the model under test (closed loop, the paper's protocol) or the oracle
+    /// (the data-collection controller, without noise), which measures the model on the states
+    /// the training data came from.
+    #[arg(long, default_value = "model", value_parser = ["model", "oracle"])]
+    driver: String,
     /// Directory for validity.json.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -54,21 +59,31 @@ fn validity(args: ValidityArgs) -> Result<(), Failure> {
     let mut outcomes = Vec::new();
     for k in 0..args.trials {
         let seed = args.seed + k as u64;
-        let provider = Provider::new(kind.clone(), &config).map_err(Failure::input)?;
+        let mut tested = Provider::new(kind.clone(), &config).map_err(Failure::input)?;
+        let open_loop = args.driver == "oracle";
+        let driver = if open_loop { ProviderKind::Oracle } else { kind.clone() };
+        let driver = Provider::new(driver, &config).map_err(Failure::input)?;
         let compute = Compute::new(shared_types::config::ComputePolicy::Cpu)
             .map_err(|e| Failure::runtime(e.to_string()))?;
         let mut trial_rates = Vec::new();
         let t = run_trial_with(
             Scene::generate(args.scenario, seed),
             &config,
-            provider,
+            driver,
             compute,
             seed,
             |_, u| u,
             |_, s| {
-                if !s.truth_points.is_empty() {
-                    trial_rates.push(inclusion_rate(s.mixture.active(), s.truth_points, tau));
+                if s.truth_points.is_empty() {
+                    return;
                 }
+                let rate = if open_loop {
+                    let m = tested.mixture(s.map, s.cells, Some((s.truth, s.truth_points)));
+                    inclusion_rate(m.active(), s.truth_points, tau)
+                } else {
+                    inclusion_rate(s.mixture.active(), s.truth_points, tau)
+                };
+                trial_rates.push(rate);
             },
         );
         eprint!("\rtrial {}/{}: {} ({} steps)      ", k + 1, args.trials, t.result.status, t.result.steps);
@@ -83,7 +98,7 @@ fn validity(args: ValidityArgs) -> Result<(), Failure> {
     let valid = |v: &[f64]| v.iter().filter(|&&r| r >= 0.95).count();
     let (va, vf) = (valid(&all), valid(&finals));
     let doc = json!({
-        "model": args.model, "scenario": args.scenario.as_str(), "seed": args.seed,
+        "model": args.model, "scenario": args.scenario.as_str(), "seed": args.seed, "driver": args.driver,
         "inclusion_final": mean(&finals),
         "inclusion_all": mean(&all),
         "valid_steps_final_pct": 100.0 * vf as f64 / finals.len().max(1) as f64,

@@ -61,6 +61,9 @@ pub struct TrainArgs {
     /// Weight of the empty-space penalty (default 1.0).
     #[arg(long)]
     beta: Option<f64>,
+    /// Smoothing scale s of the soft membership (Mahalanobis units, default 1.0).
+    #[arg(long)]
+    smoothing: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Weights file to write (.safetensors); its .json sidecar and .train.csv log go beside it.
@@ -164,6 +167,13 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     if args.epochs == 0 {
         return Err(Failure::input("--epochs must be at least 1"));
     }
+    for (flag, v) in [("--alpha", args.alpha), ("--beta", args.beta), ("--smoothing", args.smoothing)] {
+        if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) || (flag == "--smoothing" && v == Some(0.0)) {
+            return Err(Failure::input(format!(
+                "{flag} {v:?} must be a finite number >= 0 (> 0 for --smoothing)"
+            )));
+        }
+    }
     let manifest: Manifest = std::fs::read(args.data.join("manifest.json"))
         .map_err(|e| {
             Failure::input(format!(
@@ -183,6 +193,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         beta: if args.no_empty { 0.0 } else { args.beta.unwrap_or(TrainOptions::default().beta) },
         seed: args.seed,
         patience: args.patience,
+        smoothing: args.smoothing.unwrap_or(TrainOptions::default().smoothing),
         ..TrainOptions::default()
     };
     let arch = Architecture { components: args.components, grid: train_split.width, fusion: 256 };
