@@ -32,6 +32,9 @@ pub struct TrainBenchArgs {
     steps: usize,
     #[arg(long, default_value_t = 7)]
     components: usize,
+    /// burn backend: flex (default), ndarray or wgpu (the last two need the cargo feature).
+    #[arg(long, default_value = "flex")]
+    backend: String,
     /// Write train.json into this directory.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -299,7 +302,8 @@ fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
     let opts = TrainOptions { components: args.components, ..TrainOptions::default() };
     let arch = Architecture { components: args.components, grid: 128, fusion: 256 };
     let split = synthetic_split(64, 128);
-    let device = Device::flex().autodiff();
+    let plain = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;
+    let device = plain.clone().autodiff();
     device.seed(1);
     let mut model = GmIpc::new(&arch, &device);
     let mut optim = AdamConfig::new().init();
@@ -319,7 +323,6 @@ fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
     let [p50, p90, p99, _] = percentiles(&mut ms);
     let samples = opts.batch as f64 / (p50 / 1e3);
     // Inference as the ipc stage runs it: one map, plain device, no autodiff.
-    let plain = Device::flex();
     let infer_model = model.valid();
     let mut inf = Vec::new();
     for k in 0..210 {
@@ -332,7 +335,7 @@ fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
         }
     }
     let [i50, i90, i99, _] = percentiles(&mut inf);
-    println!("GM-IPC network, K = {}, 128 x 128 maps, burn-flex on the CPU", args.components);
+    println!("GM-IPC network, K = {}, 128 x 128 maps, burn backend {}", args.components, args.backend);
     println!(
         "  training step (batch {}, forward + backward + Adam, incl. batch assembly): p50 {p50:.1} ms, p90 {p90:.1} ms, p99 {p99:.1} ms",
         opts.batch
@@ -342,7 +345,7 @@ fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
     if let Some(dir) = args.out {
         std::fs::create_dir_all(&dir)
             .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
-        let doc = json!({ "bench": "train", "backend": "flex", "components": args.components, "batch": opts.batch,
+        let doc = json!({ "bench": "train", "backend": args.backend, "components": args.components, "batch": opts.batch,
             "train_step_ms": { "p50": p50, "p90": p90, "p99": p99 }, "samples_per_s": samples,
             "inference_ms": { "p50": i50, "p90": i90, "p99": i99 } });
         let path = dir.join("train.json");

@@ -11,3 +11,18 @@ mod provider;
 pub mod train;
 
 pub use provider::{Provider, ProviderKind};
+
+/// The burn device of a backend name: `flex` (CPU, always built), `ndarray` (CPU, with the
+/// `ndarray` feature), `wgpu` (GPU, with the `wgpu` feature).
+pub fn backend_device(name: &str) -> Result<burn::prelude::Device, String> {
+    match name {
+        "flex" => Ok(burn::prelude::Device::flex()),
+        #[cfg(feature = "ndarray")]
+        #[allow(deprecated)]
+        "ndarray" => Ok(burn::prelude::Device::ndarray()),
+        #[cfg(feature = "wgpu")]
+        "wgpu" => Ok(burn::prelude::Device::wgpu(burn::prelude::DeviceKind::DefaultDevice)),
+        "ndarray" | "wgpu" => Err(format!("backend {name} is not built in: rebuild with `cargo build --release -p gmipc --features {name}`")),
+        other => Err(format!("unknown backend {other:?}: expected flex, ndarray or wgpu")),
+    }
+}
