@@ -14,7 +14,14 @@ use clap::{Parser, Subcommand};
 /// GM-IPC: learned, certified uncertainty sets around a perception module, and a planner that
 /// drives safely around them.
 #[derive(Parser)]
-#[command(name = "gmipc", version, about, long_about = None, propagate_version = true)]
+#[command(
+    name = "gmipc",
+    version,
+    about = "GM-IPC: learned, certified uncertainty sets around a perception module, and an MPC-CBF planner that drives safely around them",
+    long_about = None,
+    propagate_version = true,
+    after_help = "Compute adapter: GMIPC_COMPUTE=auto|gpu|software|cpu. Start with `gmipc scene --scenario mixed --out out/scene` and `gmipc run --scenario mixed --out out/run`."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

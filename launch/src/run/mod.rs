@@ -22,7 +22,8 @@ use children::{Stage, stop_all};
 pub struct Args {
     #[command(flatten)]
     which: crate::scene_cmd::SceneArgs,
-    /// Mixture provider: em (EM over the map), oracle (ground truth: an upper bound).
+    /// Mixture provider: em (EM over the map), oracle (ground truth: an upper bound), or a
+    /// GM-IPC model file written by `gmipc train` (.safetensors with its .json sidecar).
     #[arg(long, default_value = "em", value_name = "em|oracle|MODEL_FILE")]
     ipc: String,
     /// Pipeline config (camera, robot, grid, planner, ...).

@@ -22,7 +22,9 @@ pub fn backend_device(name: &str) -> Result<burn::prelude::Device, String> {
         "ndarray" => Ok(burn::prelude::Device::ndarray()),
         #[cfg(feature = "wgpu")]
         "wgpu" => Ok(burn::prelude::Device::wgpu(burn::prelude::DeviceKind::DefaultDevice)),
-        "ndarray" | "wgpu" => Err(format!("backend {name} is not built in: rebuild with `cargo build --release -p gmipc --features {name}`")),
+        "ndarray" | "wgpu" => Err(format!(
+            "backend {name} is not built in: rebuild with `cargo build --release -p gmipc --features {name}`"
+        )),
         other => Err(format!("unknown backend {other:?}: expected flex, ndarray or wgpu")),
     }
 }
