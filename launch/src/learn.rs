@@ -4,7 +4,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use gmipc_eval::datagen::{
-    EVALUATION_BASE, EXPLORATION_STD, STRIDE, TEST_OFFSET, VALIDATION_OFFSET, generate,
+    Collector, EVALUATION_BASE, EXPLORATION_STD, STRIDE, TEST_OFFSET, VALIDATION_OFFSET, generate,
 };
 use gmipc_ipc::dataset::{FORMAT, Manifest, Split, SplitInfo, write_atomic};
 use gmipc_ipc::model::Architecture;
@@ -34,6 +34,13 @@ pub struct DatagenArgs {
     /// Replace an existing output directory.
     #[arg(long)]
     force: bool,
+    /// Who drives the data-collection trials: oracle (default) or a GM-IPC model file, to
+    /// record the states that model drives into.
+    #[arg(long, default_value = "oracle")]
+    driver: String,
+    /// Exploration noise: standard deviation of each command component (m/s).
+    #[arg(long, default_value_t = EXPLORATION_STD)]
+    noise: f64,
 }
 
 #[derive(clap::Args)]
@@ -92,6 +99,15 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         return Err(Failure::input(format!("{} exists; pass --force to replace it", args.out.display())));
     }
     let config = load_config(&args.config)?;
+    if !(args.noise.is_finite() && (0.0..=1.0).contains(&args.noise)) {
+        return Err(Failure::input(format!("--noise {} must be in [0, 1] m/s", args.noise)));
+    }
+    let driver: gmipc_ipc::ProviderKind =
+        args.driver.parse().map_err(|e| Failure::input(format!("--driver: {e}")))?;
+    if driver == gmipc_ipc::ProviderKind::Em {
+        return Err(Failure::input("--driver em: use oracle or a model file"));
+    }
+    let collector = Collector { driver, noise: args.noise };
     let held_out = (args.trials / 5).max(2);
     let splits = [
         ("train", args.seed, args.trials),
@@ -109,10 +125,15 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", tmp.display())))?;
     let mut infos = std::collections::BTreeMap::new();
     for (name, first, trials) in splits {
-        let split = generate(args.scenario, first..first + trials as u64, &config, |done, steps| {
-            eprint!("\r{name}: {done}/{trials} trials, {steps} samples   ");
-            let _ = std::io::stderr().flush();
-        });
+        let split =
+            generate(args.scenario, first..first + trials as u64, &config, &collector, |done, steps| {
+                eprint!("\r{name}: {done}/{trials} trials, {steps} samples   ");
+                let _ = std::io::stderr().flush();
+            })
+            .map_err(|e| {
+                let _ = std::fs::remove_dir_all(&tmp);
+                Failure::input(format!("--driver: {e}"))
+            })?;
         eprintln!();
         let path = tmp.join(format!("{name}.safetensors"));
         write_atomic(&path, &split.to_safetensors())
@@ -134,7 +155,8 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         config_hash: fnv1a(&config.to_toml()),
         splits: infos,
         controller: format!(
-            "MPC-CBF planner on oracle ellipses, Gaussian exploration noise sd {EXPLORATION_STD} m/s per axis, every {STRIDE}nd step with a visible obstacle"
+            "MPC-CBF planner on {} ellipses, Gaussian exploration noise sd {} m/s per axis, every {STRIDE}nd step with a visible obstacle",
+            args.driver, args.noise
         ),
     };
     let text = serde_json::to_string_pretty(&manifest).map_err(|e| Failure::runtime(e.to_string()))?;

@@ -20,8 +20,23 @@ use crate::runner::run_trial_with;
 pub const VALIDATION_OFFSET: u64 = 1_000_000;
 pub const TEST_OFFSET: u64 = 2_000_000;
 pub const EVALUATION_BASE: u64 = 9_000_000;
-/// Exploration noise: standard deviation of each command component (m/s).
+/// Default exploration noise: standard deviation of each command component (m/s).
 pub const EXPLORATION_STD: f64 = 0.08;
+
+/// The data-collection controller: the planner on `driver`'s mixtures (the oracle by default;
+/// a trained model gives trials in the states that model drives into), plus Gaussian noise of
+/// `noise` m/s on each command component.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Collector {
+    pub driver: ProviderKind,
+    pub noise: f64,
+}
+
+impl Default for Collector {
+    fn default() -> Self {
+        Self { driver: ProviderKind::Oracle, noise: EXPLORATION_STD }
+    }
+}
 /// Every this many steps is recorded (neighbouring steps are nearly the same sample).
 pub const STRIDE: u64 = 2;
 /// V_t is stored evenly thinned to at most this many samples per step (training draws a few
@@ -40,8 +55,11 @@ pub fn generate(
     scenario: Scenario,
     seeds: Range<u64>,
     config: &Config,
+    collector: &Collector,
     progress: impl FnMut(usize, usize) + Send,
-) -> Split {
+) -> Result<Split, String> {
+    // Fail on a bad model file before any thread starts.
+    Provider::new(collector.driver.clone(), config)?;
     let mid = seeds.start + (seeds.end - seeds.start) / 2;
     let progress = std::sync::Mutex::new((progress, 0usize, 0usize));
     let tick = |steps: usize| {
@@ -51,21 +69,23 @@ pub fn generate(
         let (done, total) = (p.1, p.2);
         (p.0)(done, total);
     };
-    let (mut first, second) = std::thread::scope(|s| {
-        let a = s.spawn(|| generate_serial(scenario, seeds.start..mid, config, &tick));
-        let b = generate_serial(scenario, mid..seeds.end, config, &tick);
+    let (first, second) = std::thread::scope(|s| {
+        let a = s.spawn(|| generate_serial(scenario, seeds.start..mid, config, collector, &tick));
+        let b = generate_serial(scenario, mid..seeds.end, config, collector, &tick);
         (a.join().expect("datagen thread panicked"), b)
     });
-    first.append(second);
-    first
+    let mut first = first?;
+    first.append(second?);
+    Ok(first)
 }
 
 fn generate_serial(
     scenario: Scenario,
     seeds: Range<u64>,
     config: &Config,
+    collector: &Collector,
     tick: &(impl Fn(usize) + Sync),
-) -> Split {
+) -> Result<Split, String> {
     let grid = config.grid.spec();
     let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
     for seed in seeds {
@@ -78,10 +98,10 @@ fn generate_serial(
         run_trial_with(
             scene,
             config,
-            Provider::new(ProviderKind::Oracle, config).expect("the oracle needs no file"),
+            Provider::new(collector.driver.clone(), config)?,
             compute,
             seed,
-            |_, u| [u[0] + EXPLORATION_STD * gauss(&mut rng), u[1] + EXPLORATION_STD * gauss(&mut rng)],
+            |_, u| [u[0] + collector.noise * gauss(&mut rng), u[1] + collector.noise * gauss(&mut rng)],
             |sim, step| {
                 let t = *trial_index.get_or_insert_with(|| split.push_trial(seed, sim.truth().free_cells()));
                 if step.seq % STRIDE != 0 || step.truth_points.is_empty() {
@@ -108,5 +128,5 @@ fn generate_serial(
         );
         tick(split.steps() - before);
     }
-    split
+    Ok(split)
 }
