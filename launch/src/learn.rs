@@ -45,9 +45,10 @@ pub struct DatagenArgs {
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
-    /// Directory written by `gmipc datagen`.
-    #[arg(long, value_name = "DIR")]
-    data: PathBuf,
+    /// Directory written by `gmipc datagen`; repeat to train on several (their splits are
+    /// joined).
+    #[arg(long, value_name = "DIR", required = true)]
+    data: Vec<PathBuf>,
     /// Mixture components K (1 and 2 give the Ellip-1 and Ellip-2 baselines).
     #[arg(long)]
     components: usize,
@@ -196,18 +197,29 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             )));
         }
     }
-    let manifest: Manifest = std::fs::read(args.data.join("manifest.json"))
-        .map_err(|e| {
-            Failure::input(format!(
-                "{}: no manifest.json ({e}); run gmipc datagen first",
-                args.data.display()
-            ))
-        })
-        .and_then(|b| {
-            serde_json::from_slice(&b)
-                .map_err(|e| Failure::input(format!("{}/manifest.json: {e}", args.data.display())))
-        })?;
-    let (train_split, val_split) = (load_split(&args.data, "train")?, load_split(&args.data, "val")?);
+    let mut scenarios = Vec::new();
+    let (mut train_split, mut val_split): (Option<Split>, Option<Split>) = (None, None);
+    for dir in &args.data {
+        let manifest: Manifest = std::fs::read(dir.join("manifest.json"))
+            .map_err(|e| Failure::input(format!("{}: no manifest.json ({e}); run gmipc datagen first", dir.display())))
+            .and_then(|b| {
+                serde_json::from_slice(&b).map_err(|e| Failure::input(format!("{}/manifest.json: {e}", dir.display())))
+            })?;
+        scenarios.push(manifest.scenario);
+        for (slot, name) in [(&mut train_split, "train"), (&mut val_split, "val")] {
+            let split = load_split(dir, name)?;
+            match slot {
+                Some(s) if (s.width, s.height) != (split.width, split.height) => {
+                    return Err(Failure::input(format!("{}: grid {} differs from the other data", dir.display(), split.width)));
+                }
+                Some(s) => s.append(split),
+                None => *slot = Some(split),
+            }
+        }
+    }
+    let (train_split, val_split) = (train_split.expect("--data is required"), val_split.expect("--data is required"));
+    scenarios.dedup();
+    let scenario = scenarios.join("+");
     let opts = TrainOptions {
         components: args.components,
         epochs: args.epochs,
@@ -226,7 +238,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     println!(
         "training K = {} on {} ({} samples, validation {}), alpha {}, beta {}, burn-flex CPU",
         args.components,
-        manifest.scenario,
+        scenario,
         train_split.steps(),
         val_split.steps(),
         opts.alpha,
@@ -272,7 +284,10 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         rho: opts.rho,
         smoothing: opts.smoothing,
         name,
-        trained_on: format!("{} ({})", args.data.display(), manifest.scenario),
+        trained_on: format!(
+            "{} ({scenario})",
+            args.data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
+        ),
         options: serde_json::to_value(&opts).unwrap_or_default(),
         val_inclusion: Some(best),
     };
