@@ -201,23 +201,31 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     let (mut train_split, mut val_split): (Option<Split>, Option<Split>) = (None, None);
     for dir in &args.data {
         let manifest: Manifest = std::fs::read(dir.join("manifest.json"))
-            .map_err(|e| Failure::input(format!("{}: no manifest.json ({e}); run gmipc datagen first", dir.display())))
+            .map_err(|e| {
+                Failure::input(format!("{}: no manifest.json ({e}); run gmipc datagen first", dir.display()))
+            })
             .and_then(|b| {
-                serde_json::from_slice(&b).map_err(|e| Failure::input(format!("{}/manifest.json: {e}", dir.display())))
+                serde_json::from_slice(&b)
+                    .map_err(|e| Failure::input(format!("{}/manifest.json: {e}", dir.display())))
             })?;
         scenarios.push(manifest.scenario);
         for (slot, name) in [(&mut train_split, "train"), (&mut val_split, "val")] {
             let split = load_split(dir, name)?;
             match slot {
                 Some(s) if (s.width, s.height) != (split.width, split.height) => {
-                    return Err(Failure::input(format!("{}: grid {} differs from the other data", dir.display(), split.width)));
+                    return Err(Failure::input(format!(
+                        "{}: grid {} differs from the other data",
+                        dir.display(),
+                        split.width
+                    )));
                 }
                 Some(s) => s.append(split),
                 None => *slot = Some(split),
             }
         }
     }
-    let (train_split, val_split) = (train_split.expect("--data is required"), val_split.expect("--data is required"));
+    let (train_split, val_split) =
+        (train_split.expect("--data is required"), val_split.expect("--data is required"));
     scenarios.dedup();
     let scenario = scenarios.join("+");
     let opts = TrainOptions {

@@ -8,7 +8,7 @@
 
 use std::ops::Range;
 
-use gmipc_ipc::dataset::Split;
+use gmipc_ipc::dataset::{Split, state_vector};
 use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
@@ -107,16 +107,7 @@ fn generate_serial(
                 if step.seq % STRIDE != 0 || step.truth_points.is_empty() {
                     return;
                 }
-                let r = &step.map.robot;
-                let state = [
-                    r.position[0],
-                    r.position[1],
-                    r.velocity[0],
-                    r.velocity[1],
-                    r.goal[0],
-                    r.goal[1],
-                    r.heading,
-                ];
+                let state = state_vector(&step.map.robot);
                 let stride = step.truth_points.len().div_ceil(MAX_STORED_TRUTH).max(1);
                 split.push_step(
                     t,

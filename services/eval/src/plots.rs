@@ -9,17 +9,35 @@ const SIZE: u32 = 860;
 
 /// Footprints (yellow), start (green), goal (red) and, when given, one camera frame: obstacle
 /// returns blue, floor returns light grey, the field of view as two lines.
-pub fn scene_plot(scene: &Scene, frame: Option<&Frame>, hfov_deg: f64, robot_radius: f64) -> Canvas {
+/// The arena with its grid and the true footprints filled yellow (outlined box by box when
+/// `outline`).
+fn arena_with_footprints(scene: &Scene, outline: bool) -> Canvas {
     let mut c = Canvas::new(SIZE, -5.0, 5.0);
     c.grid(1.0);
     for o in &scene.obstacles {
         let rects = o.footprint();
         let (lo, hi) = o.bounds();
         c.fill_where(lo, hi, YELLOW, 0.85, |p| rects.iter().any(|r| r.contains(p)));
-        for r in &rects {
-            c.polygon(&r.corners(), DARK_YELLOW, 1.0);
+        if outline {
+            for r in &rects {
+                c.polygon(&r.corners(), DARK_YELLOW, 1.0);
+            }
         }
     }
+    c
+}
+
+/// Start (green) and goal (red) as robot-sized disks with labels, and the title.
+fn start_goal_title(c: &mut Canvas, scene: &Scene, robot_radius: f64, title: &str) {
+    c.disk(scene.start, robot_radius, GREEN);
+    c.label(scene.start, "START", GREEN);
+    c.disk(scene.goal, robot_radius, RED);
+    c.label(scene.goal, "GOAL", RED);
+    c.text(30, 8, title, BLACK, 2);
+}
+
+pub fn scene_plot(scene: &Scene, frame: Option<&Frame>, hfov_deg: f64, robot_radius: f64) -> Canvas {
+    let mut c = arena_with_footprints(scene, true);
     if let Some(f) = frame {
         for p in &f.points {
             let w = f.pose.to_world(p);
@@ -35,12 +53,8 @@ pub fn scene_plot(scene: &Scene, frame: Option<&Frame>, hfov_deg: f64, robot_rad
             c.line([x, y], [x + 1.5 * a.cos(), y + 1.5 * a.sin()], PURPLE, 1.5);
         }
     }
-    c.disk(scene.start, robot_radius, GREEN);
-    c.label(scene.start, "START", GREEN);
-    c.disk(scene.goal, robot_radius, RED);
-    c.label(scene.goal, "GOAL", RED);
     let title = format!("{}  SEED {}", scene.scenario.to_uppercase(), scene.seed);
-    c.text(30, 8, &title, BLACK, 2);
+    start_goal_title(&mut c, scene, robot_radius, &title);
     c
 }
 
@@ -56,13 +70,7 @@ pub fn trajectory_plot(
     every: usize,
     title: &str,
 ) -> Canvas {
-    let mut c = Canvas::new(SIZE, -5.0, 5.0);
-    c.grid(1.0);
-    for o in &scene.obstacles {
-        let rects = o.footprint();
-        let (lo, hi) = o.bounds();
-        c.fill_where(lo, hi, YELLOW, 0.85, |p| rects.iter().any(|r| r.contains(p)));
-    }
+    let mut c = arena_with_footprints(scene, false);
     if let Some(g) = grid {
         let cs = g.cell_size as f64;
         for (k, _) in seen.iter().enumerate().filter(|(_, s)| **s == 1) {
@@ -89,10 +97,6 @@ pub fn trajectory_plot(
     for w in path.windows(2) {
         c.line(w[0], w[1], BLACK, 2.0);
     }
-    c.disk(scene.start, 0.2, GREEN);
-    c.label(scene.start, "START", GREEN);
-    c.disk(scene.goal, 0.2, RED);
-    c.label(scene.goal, "GOAL", RED);
-    c.text(30, 8, title, BLACK, 2);
+    start_goal_title(&mut c, scene, 0.2, title);
     c
 }

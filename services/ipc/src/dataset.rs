@@ -71,6 +71,11 @@ pub struct SplitInfo {
 
 pub const FORMAT: &str = "gmipc-dataset-1";
 
+/// A robot state as the `states` tensor stores it: x, y, vx, vy, goal x, goal y, heading.
+pub fn state_vector(r: &shared_types::RobotState) -> [f32; 7] {
+    [r.position[0], r.position[1], r.velocity[0], r.velocity[1], r.goal[0], r.goal[1], r.heading]
+}
+
 impl Split {
     pub fn new(height: usize, width: usize) -> Self {
         Self { height, width, truth_offsets: vec![0], ..Default::default() }

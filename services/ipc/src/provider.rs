@@ -39,16 +39,7 @@ impl Learned {
         for (d, &c) in input.iter_mut().zip(cells) {
             *d = c as f32;
         }
-        let r = &header.robot;
-        let s = state_features(&[
-            r.position[0],
-            r.position[1],
-            r.velocity[0],
-            r.velocity[1],
-            r.goal[0],
-            r.goal[1],
-            r.heading,
-        ]);
+        let s = state_features(&crate::dataset::state_vector(&header.robot));
         let maps = Tensor::<4>::from_data(TensorData::new(input, [1, 1, self.grid, self.grid]), &self.device);
         let states = Tensor::<2>::from_data(TensorData::new(s.to_vec(), [1, STATE_FEATURES]), &self.device);
         let m = self.model.forward(maps, states);
