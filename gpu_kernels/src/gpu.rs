@@ -5,11 +5,13 @@ use std::sync::{Arc, Mutex};
 
 use crate::adapter::AdapterKind;
 use crate::raster::RasterPipeline;
+use crate::union_area::AreaPipeline;
 
 pub(crate) struct Gpu {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub raster: Option<RasterPipeline>,
+    pub area: Option<AreaPipeline>,
     /// wgpu reports validation and out-of-memory errors through a callback whose default
     /// panics; this one keeps the first error so the kernel call can return it instead.
     pub errors: Arc<Mutex<Option<String>>>,
@@ -51,7 +53,7 @@ impl Gpu {
             let mut slot = sink.lock().unwrap_or_else(|p| p.into_inner());
             slot.get_or_insert_with(|| e.to_string().split_whitespace().collect::<Vec<_>>().join(" "));
         }));
-        Ok(Self { device, queue, raster: None, errors })
+        Ok(Self { device, queue, raster: None, area: None, errors })
     }
 
     /// The first device error since the last call, if any.

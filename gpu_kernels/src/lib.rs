@@ -5,6 +5,7 @@
 mod adapter;
 mod gpu;
 pub mod raster;
+pub mod union_area;
 
 pub use adapter::{AdapterKind, AdapterReport, Compute, ComputeError, policy_from_env};
 pub use raster::rasterize_cpu;

@@ -4,8 +4,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use gmipc_eval::datagen::{
-    Collector, EVALUATION_BASE, EXPLORATION_STD, STRIDE, TEST_OFFSET, VALIDATION_OFFSET, generate,
+    CALIBRATION_OFFSET, Collector, EVALUATION_BASE, EXPLORATION_STD, STRIDE, VALIDATION_OFFSET, generate,
 };
+use gmipc_ipc::calibrate::{calibrate, needed_scales};
 use gmipc_ipc::dataset::{FORMAT, Manifest, Split, SplitInfo, write_atomic};
 use gmipc_ipc::model::Architecture;
 use gmipc_ipc::persist::{self, ModelInfo};
@@ -19,11 +20,11 @@ use crate::scene_cmd::load_config;
 pub struct DatagenArgs {
     #[arg(long)]
     scenario: Scenario,
-    /// Training trials; validation and test get a fifth as many each (at least 2).
+    /// Training trials; validation and calibration get a fifth as many each (at least 2).
     #[arg(long)]
     trials: usize,
-    /// First training scene seed. Validation seeds start at SEED + 1,000,000, test seeds at
-    /// SEED + 2,000,000; evaluation uses seeds from 9,000,000 on.
+    /// First training scene seed. Validation seeds start at SEED + 1,000,000, calibration seeds
+    /// at SEED + 2,000,000; evaluation uses seeds from 9,000,000 on.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[arg(long, value_name = "FILE")]
@@ -66,14 +67,27 @@ pub struct TrainArgs {
     /// Weight of the NLL term (default 0.05).
     #[arg(long)]
     alpha: Option<f64>,
-    /// Weight of the empty-space penalty (default 1.0).
+    /// Weight of the empty-space penalty (default 0.1).
     #[arg(long)]
     beta: Option<f64>,
-    /// Smoothing scale s of the soft membership (Mahalanobis units, default 1.0).
+    /// Smoothing scale s of the soft membership (Mahalanobis units, default 0.5).
     #[arg(long)]
     smoothing: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Calibration: a new step should be valid (>= QUANTILE of its V_t covered) with
+    /// probability at least 1 - EPSILON; the covariance scale is chosen on the calibration split.
+    #[arg(long, default_value_t = 0.02)]
+    calibration_epsilon: f64,
+    #[arg(long, default_value_t = 0.95, value_name = "QUANTILE")]
+    calibration_quantile: f64,
+    /// burn backend: flex (CPU, default), ndarray or wgpu (the last two need the cargo feature
+    /// of that name).
+    #[arg(long, default_value = "flex")]
+    backend: String,
+    /// Serve the network's covariances as trained (scale 1).
+    #[arg(long)]
+    no_calibration: bool,
     /// Weights file to write (.safetensors); its .json sidecar and .train.csv log go beside it.
     #[arg(long, value_name = "MODEL.safetensors")]
     out: PathBuf,
@@ -113,7 +127,7 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
     let splits = [
         ("train", args.seed, args.trials),
         ("val", args.seed + VALIDATION_OFFSET, held_out),
-        ("test", args.seed + TEST_OFFSET, held_out),
+        ("calibration", args.seed + CALIBRATION_OFFSET, held_out),
     ];
     // Everything goes into a sibling temporary directory, renamed into place at the end.
     let tmp = args.out.with_file_name(format!(
@@ -197,8 +211,17 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             )));
         }
     }
+    if !(args.calibration_epsilon > 0.0 && args.calibration_epsilon < 1.0)
+        || !(0.0..=1.0).contains(&args.calibration_quantile)
+    {
+        return Err(Failure::input(format!(
+            "--calibration-epsilon {} must be in (0, 1) and --calibration-quantile {} in [0, 1]",
+            args.calibration_epsilon, args.calibration_quantile
+        )));
+    }
     let mut scenarios = Vec::new();
-    let (mut train_split, mut val_split): (Option<Split>, Option<Split>) = (None, None);
+    let (mut train_split, mut val_split, mut calib_split): (Option<Split>, Option<Split>, Option<Split>) =
+        (None, None, None);
     for dir in &args.data {
         let manifest: Manifest = std::fs::read(dir.join("manifest.json"))
             .map_err(|e| {
@@ -209,7 +232,9 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
                     .map_err(|e| Failure::input(format!("{}/manifest.json: {e}", dir.display())))
             })?;
         scenarios.push(manifest.scenario);
-        for (slot, name) in [(&mut train_split, "train"), (&mut val_split, "val")] {
+        for (slot, name) in
+            [(&mut train_split, "train"), (&mut val_split, "val"), (&mut calib_split, "calibration")]
+        {
             let split = load_split(dir, name)?;
             match slot {
                 Some(s) if (s.width, s.height) != (split.width, split.height) => {
@@ -224,8 +249,11 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             }
         }
     }
-    let (train_split, val_split) =
-        (train_split.expect("--data is required"), val_split.expect("--data is required"));
+    let (train_split, val_split, calib_split) = (
+        train_split.expect("--data is required"),
+        val_split.expect("--data is required"),
+        calib_split.expect("--data is required"),
+    );
     scenarios.dedup();
     let scenario = scenarios.join("+");
     let opts = TrainOptions {
@@ -244,13 +272,14 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
     }
     println!(
-        "training K = {} on {} ({} samples, validation {}), alpha {}, beta {}, burn-flex CPU",
+        "training K = {} on {} ({} samples, validation {}), alpha {}, beta {}, burn backend {}",
         args.components,
         scenario,
         train_split.steps(),
         val_split.steps(),
         opts.alpha,
-        opts.beta
+        opts.beta,
+        args.backend
     );
     println!(
         "{:>5} {:>10} {:>10} {:>10} {:>9} {:>7} {:>9}",
@@ -258,7 +287,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     );
     let mut csv =
         String::from("epoch,train_loss,train_inclusion,val_inclusion,learning_rate,seconds,samples_per_s\n");
-    let device = burn::prelude::Device::flex();
+    let device = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;
     let (model, logs) = train(&train_split, &val_split, &opts, &arch, &device, |l| {
         println!(
             "{:>5} {:>10.4} {:>10.4} {:>10.4} {:>9.2e} {:>7.1} {:>9.1}",
@@ -298,6 +327,30 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         ),
         options: serde_json::to_value(&opts).unwrap_or_default(),
         val_inclusion: Some(best),
+        cov_scale: 1.0,
+        calibration: None,
+    };
+    let info = if args.no_calibration {
+        info
+    } else {
+        let tau = gmipc_planner::chi2_2(opts.rho);
+        let need = needed_scales(&model, &calib_split, tau, &device);
+        let c = calibrate(&need, args.calibration_quantile, args.calibration_epsilon).map_err(|e| {
+            Failure::runtime(format!(
+                "calibration failed: {e} (--no-calibration serves the network as trained)"
+            ))
+        })?;
+        println!(
+            "calibration on {} steps: covariance scale {:.3} (conformal {:.3}); inclusion {:.4} -> {:.4}, valid steps {:.1} % -> {:.1} %",
+            c.samples,
+            c.scale,
+            c.conformal_scale,
+            c.inclusion_before,
+            c.inclusion_after,
+            100.0 * c.valid_before,
+            100.0 * c.valid_after
+        );
+        ModelInfo { cov_scale: c.scale, calibration: serde_json::to_value(&c).ok(), ..info }
     };
     persist::save(&model, &info, &args.out).map_err(Failure::runtime)?;
     let log_path = args.out.with_extension("train.csv");

@@ -180,6 +180,10 @@ pub struct PerceptionConfig {
     pub jitter_yaw_deg: f64,
     /// Probability of one false box per frame, placed on the floor in view.
     pub false_box_rate: f64,
+    /// The map is the union of the last this many frames' y-hat (world frame, so static
+    /// obstacles line up): a detection missed for a few frames stays in the map. 1 gives the
+    /// paper's per-frame map.
+    pub memory_frames: u32,
 }
 
 impl Default for PerceptionConfig {
@@ -200,6 +204,7 @@ impl Default for PerceptionConfig {
             jitter_size: 0.08,
             jitter_yaw_deg: 4.0,
             false_box_rate: 0.05,
+            memory_frames: 5,
         }
     }
 }
@@ -432,6 +437,7 @@ impl Config {
         in_range("perception.jitter_center", e.jitter_center, 0.0, 5.0)?;
         in_range("perception.jitter_size", e.jitter_size, 0.0, 1.0)?;
         in_range("perception.jitter_yaw_deg", e.jitter_yaw_deg, 0.0, 180.0)?;
+        in_range_u("perception.memory_frames", e.memory_frames as u64, 1, 50)?;
 
         let p = &self.planner;
         in_range_u("planner.horizon", p.horizon as u64, 1, 200)?;

@@ -29,6 +29,8 @@ fn model_file(tag: &str) -> PathBuf {
         trained_on: "nothing".into(),
         options: serde_json::Value::Null,
         val_inclusion: None,
+        cov_scale: 1.0,
+        calibration: None,
     };
     persist::save(&GmIpc::new(&arch, &device), &info, &path).unwrap();
     path

@@ -3,7 +3,8 @@
 //! training needs (gmipc_ipc::dataset documents the format).
 //!
 //! Seeds: a split's trials use consecutive scene seeds from its base; train from `seed`,
-//! validation from `seed + 1_000_000`, test from `seed + 2_000_000`. Evaluation (issue
+//! validation (early stopping) from `seed + 1_000_000`, calibration (the conformal covariance
+//! scale, gmipc_ipc::calibrate) from `seed + 2_000_000`. Evaluation (issue
 //! "Reproduce") uses seeds from 9_000_000 on, so evaluation never sees a training scene.
 
 use std::ops::Range;
@@ -18,7 +19,7 @@ use shared_types::config::Config;
 use crate::runner::run_trial_with;
 
 pub const VALIDATION_OFFSET: u64 = 1_000_000;
-pub const TEST_OFFSET: u64 = 2_000_000;
+pub const CALIBRATION_OFFSET: u64 = 2_000_000;
 pub const EVALUATION_BASE: u64 = 9_000_000;
 /// Default exploration noise: standard deviation of each command component (m/s).
 pub const EXPLORATION_STD: f64 = 0.08;

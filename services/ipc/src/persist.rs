@@ -28,6 +28,17 @@ pub struct ModelInfo {
     pub options: serde_json::Value,
     /// Best validation inclusion loss, when trained.
     pub val_inclusion: Option<f64>,
+    /// Every covariance is multiplied by this before use: the split-conformal calibration of
+    /// `gmipc train` (1 = uncalibrated).
+    #[serde(default = "unit_scale")]
+    pub cov_scale: f64,
+    /// How `cov_scale` was found, when it was.
+    #[serde(default)]
+    pub calibration: Option<serde_json::Value>,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// `model.safetensors` -> `model.json`.
@@ -62,6 +73,13 @@ pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), Strin
         || a.fusion == 0
     {
         return Err(format!("{}: architecture {a:?} is not one this gmipc builds", side.display()));
+    }
+    if !(info.cov_scale.is_finite() && info.cov_scale > 0.0 && info.cov_scale <= 1e4) {
+        return Err(format!(
+            "{}: cov_scale {} is not a positive finite factor",
+            side.display(),
+            info.cov_scale
+        ));
     }
     let bytes = std::fs::read(weights).map_err(|e| format!("cannot read {}: {e}", weights.display()))?;
     // A fresh module each time: a failed load may have applied part of the file.

@@ -18,6 +18,7 @@ struct Learned {
     model: GmIpc,
     device: burn::prelude::Device,
     grid: usize,
+    cov_scale: f64,
     input: Vec<f32>,
 }
 
@@ -26,7 +27,7 @@ impl Learned {
         let device = burn::prelude::Device::flex();
         let (model, info) = crate::persist::load(path, &device)?;
         let grid = info.architecture.grid;
-        Ok(Self { model, device, grid, input: vec![0.0; grid * grid] })
+        Ok(Self { model, device, grid, cov_scale: info.cov_scale, input: vec![0.0; grid * grid] })
     }
 
     fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
@@ -49,7 +50,7 @@ impl Learned {
         (0..weights.len())
             .map(|i| Gaussian {
                 mean: [means[2 * i], means[2 * i + 1]],
-                cov: [covs[3 * i], covs[3 * i + 1], covs[3 * i + 2]],
+                cov: [covs[3 * i], covs[3 * i + 1], covs[3 * i + 2]].map(|v| v * self.cov_scale),
                 weight: weights[i],
                 support: 0,
             })

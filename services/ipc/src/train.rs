@@ -48,8 +48,10 @@ impl Default for TrainOptions {
             learning_rate: 1e-3,
             patience: 3,
             alpha: 0.05,
-            beta: 1.0,
-            smoothing: 1.0,
+            // Chosen by closed-loop inclusion on mixed (docs/RESULTS.md): beta 1 and s 1 gave
+            // sets that missed more of the footprint.
+            beta: 0.1,
+            smoothing: 0.5,
             focal_gamma: 2.0,
             rho: 0.95,
             points: 192,

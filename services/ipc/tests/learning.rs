@@ -92,6 +92,8 @@ fn info() -> ModelInfo {
         trained_on: "synthetic".into(),
         options: serde_json::Value::Null,
         val_inclusion: None,
+        cov_scale: 1.0,
+        calibration: None,
     }
 }
 

@@ -44,6 +44,42 @@ pub struct Perception {
     scratch: Vec<[f32; 2]>,
     yhat: Vec<[f32; 2]>,
     counts: Vec<u32>,
+    memory: MapMemory,
+}
+
+/// The raw maps of the last `memory_frames - 1` frames, each with its (trial, step).
+#[derive(Default)]
+struct MapMemory {
+    maps: Vec<(Option<(u64, u64)>, Vec<u8>)>,
+    next: usize,
+    raw: Vec<u8>,
+}
+
+impl MapMemory {
+    fn new(frames: u32, cells: usize) -> Self {
+        Self { maps: (1..frames).map(|_| (None, vec![0; cells])).collect(), next: 0, raw: vec![0; cells] }
+    }
+
+    /// ORs into `cells` (this frame's map, of step `seq` of `trial`) the maps of the same trial
+    /// from the previous frames within the window, and remembers this frame's own map.
+    fn merge(&mut self, trial: u64, seq: u64, cells: &mut [u8]) {
+        if self.maps.is_empty() || self.raw.len() != cells.len() {
+            return;
+        }
+        self.raw.copy_from_slice(cells);
+        let window = self.maps.len() as u64;
+        for (stamp, map) in &self.maps {
+            if matches!(*stamp, Some((t, s)) if t == trial && s < seq && seq - s <= window) {
+                for (c, &m) in cells.iter_mut().zip(map) {
+                    *c |= m;
+                }
+            }
+        }
+        let slot = &mut self.maps[self.next];
+        slot.0 = Some((trial, seq));
+        std::mem::swap(&mut slot.1, &mut self.raw);
+        self.next = (self.next + 1) % self.maps.len();
+    }
 }
 
 impl Perception {
@@ -61,6 +97,7 @@ impl Perception {
             scratch: Vec::new(),
             yhat: Vec::new(),
             counts: vec![0; grid.len()],
+            memory: MapMemory::new(config.perception.memory_frames, grid.len()),
         }
     }
 
@@ -174,7 +211,49 @@ impl Perception {
             rasterize_cpu(&self.grid, &self.yhat, &mut self.counts);
         }
         occupancy_from_counts(&self.counts, 1, cells);
+        self.memory.merge(header.trace.trial, header.trace.seq, cells);
         r.occupied_cells = cells.iter().filter(|&&c| c == 1).count();
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MapMemory;
+
+    #[test]
+    fn a_missed_frame_keeps_the_cells_of_the_window_of_its_trial_only() {
+        let mut m = MapMemory::new(3, 4);
+        let mut a = [1, 0, 0, 0];
+        m.merge(7, 10, &mut a);
+        assert_eq!(a, [1, 0, 0, 0]);
+        let mut b = [0, 1, 0, 0];
+        m.merge(7, 11, &mut b);
+        assert_eq!(b, [1, 1, 0, 0]);
+        // A frame with nothing detected still shows both of the last two frames.
+        let mut c = [0; 4];
+        m.merge(7, 12, &mut c);
+        assert_eq!(c, [1, 1, 0, 0]);
+        // Step 10 is now three frames old: outside the window of 3 frames.
+        let mut d = [0, 0, 0, 1];
+        m.merge(7, 13, &mut d);
+        assert_eq!(d, [0, 1, 0, 1]);
+        // Another trial (or a restart of this one) sees nothing of the old maps.
+        let mut e = [0; 4];
+        m.merge(8, 14, &mut e);
+        assert_eq!(e, [0; 4]);
+        let mut f = [0; 4];
+        m.merge(8, 3, &mut f);
+        assert_eq!(f, [0; 4]);
+    }
+
+    #[test]
+    fn one_frame_of_memory_is_the_per_frame_map() {
+        let mut m = MapMemory::new(1, 2);
+        let mut a = [1, 0];
+        m.merge(0, 0, &mut a);
+        let mut b = [0, 0];
+        m.merge(0, 1, &mut b);
+        assert_eq!(b, [0, 0]);
     }
 }

@@ -1,0 +1,187 @@
+//! Split-conformal calibration of the covariance scale (DESIGN.md lists "finite-sample coverage
+//! by conformal calibration of tau" beyond the paper). Scaling every Sigma by c is the same as
+//! testing d^2 <= c tau, so the labelled 95 % ellipses stay 95 % ellipses of the served mixture.
+//!
+//! Each held-out step n gets the score c_n = the smallest scale at which a fraction
+//! `point_quantile` of its V_t lies in the union of ellipses (a step the network cannot cover at
+//! any scale, such as an empty map, scores infinity). The served scale is the
+//! ceil((n + 1)(1 - epsilon))-th smallest score: for exchangeable steps, a new step is then valid
+//! (inclusion >= `point_quantile`) with probability at least 1 - epsilon. Steps of one trial are
+//! correlated, so the guarantee is approximate; the closed-loop evaluation measures what it gives.
+
+use burn::prelude::*;
+use rand::SeedableRng;
+use serde::Serialize;
+
+use crate::dataset::Split;
+use crate::model::GmIpc;
+use crate::train::{TrainOptions, batch};
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Calibration {
+    pub method: &'static str,
+    pub point_quantile: f64,
+    pub epsilon: f64,
+    /// The served factor (at least 1: calibration never shrinks what training gave).
+    pub scale: f64,
+    /// The conformal quantile before the floor at 1.
+    pub conformal_scale: f64,
+    pub samples: usize,
+    /// Steps no finite scale covers (empty map or no component).
+    pub uncoverable: usize,
+    /// On the calibration split, before and after scaling: mean inclusion and the fraction of
+    /// steps with inclusion >= point_quantile.
+    pub inclusion_before: f64,
+    pub valid_before: f64,
+    pub inclusion_after: f64,
+    pub valid_after: f64,
+}
+
+/// Per step of `split`: for every stored V_t sample, d^2 / tau to the nearest component in
+/// Mahalanobis terms (infinity without components): the scale that sample needs.
+pub fn needed_scales(model: &GmIpc, split: &Split, tau: f64, device: &Device) -> Vec<Vec<f64>> {
+    let opts = TrainOptions::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut out = Vec::with_capacity(split.steps());
+    let idx: Vec<usize> = (0..split.steps()).collect();
+    let mut map = vec![0u8; split.cells()];
+    for chunk in idx.chunks(64) {
+        let b = batch(split, chunk, &opts, &mut rng, device);
+        let m = model.forward(b.maps, b.states);
+        let get = |t: Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
+        let (means, covs) = (get(m.means), get(m.covs));
+        let k = model.components();
+        for (j, &n) in chunk.iter().enumerate() {
+            split.map(n, &mut map);
+            // The served provider returns no components for an empty map.
+            let served = map.contains(&1);
+            let need = split
+                .truth(n)
+                .iter()
+                .map(|p| {
+                    if !served {
+                        return f64::INFINITY;
+                    }
+                    (0..k)
+                        .map(|i| {
+                            let c = &covs[(j * k + i) * 3..(j * k + i) * 3 + 3];
+                            let mu = &means[(j * k + i) * 2..(j * k + i) * 2 + 2];
+                            let (dx, dy) = (p[0] as f64 - mu[0], p[1] as f64 - mu[1]);
+                            let det = c[0] * c[2] - c[1] * c[1];
+                            (c[2] * dx * dx - 2.0 * c[1] * dx * dy + c[0] * dy * dy) / det / tau
+                        })
+                        .filter(|d| d.is_finite())
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .collect();
+            out.push(need);
+        }
+    }
+    out
+}
+
+/// The scale at which a fraction `q` of one step's samples are covered.
+fn step_score(need: &[f64], q: f64) -> f64 {
+    if need.is_empty() {
+        return 0.0;
+    }
+    let mut v = need.to_vec();
+    v.sort_by(f64::total_cmp);
+    let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    v[i]
+}
+
+fn measure(need: &[Vec<f64>], scale: f64, q: f64) -> (f64, f64) {
+    let rates: Vec<f64> = need
+        .iter()
+        .filter(|s| !s.is_empty())
+        .map(|s| s.iter().filter(|&&d| d <= scale).count() as f64 / s.len() as f64)
+        .collect();
+    let n = rates.len().max(1) as f64;
+    (rates.iter().sum::<f64>() / n, rates.iter().filter(|&&r| r >= q).count() as f64 / n)
+}
+
+/// The calibrated scale for the per-step needs of a held-out split.
+pub fn calibrate(need: &[Vec<f64>], point_quantile: f64, epsilon: f64) -> Result<Calibration, String> {
+    if !(0.0..=1.0).contains(&point_quantile) || !(epsilon > 0.0 && epsilon < 1.0) {
+        return Err(format!(
+            "calibration needs point_quantile in [0, 1] and epsilon in (0, 1), got {point_quantile} and {epsilon}"
+        ));
+    }
+    let mut scores: Vec<f64> =
+        need.iter().filter(|s| !s.is_empty()).map(|s| step_score(s, point_quantile)).collect();
+    if scores.is_empty() {
+        return Err("calibration split has no step with a visible obstacle".into());
+    }
+    scores.sort_by(f64::total_cmp);
+    let n = scores.len();
+    let uncoverable = scores.iter().filter(|s| !s.is_finite()).count();
+    let rank = (((n + 1) as f64) * (1.0 - epsilon)).ceil() as usize;
+    if rank > n {
+        return Err(format!(
+            "{n} calibration steps are too few for epsilon {epsilon}: need at least {}",
+            (1.0 / epsilon).ceil() as usize
+        ));
+    }
+    let conformal = scores[rank - 1];
+    if !conformal.is_finite() {
+        return Err(format!(
+            "{uncoverable} of {n} calibration steps cannot be covered at any scale (empty map or no component): more than epsilon = {epsilon}"
+        ));
+    }
+    let scale = conformal.max(1.0);
+    let (inclusion_before, valid_before) = measure(need, 1.0, point_quantile);
+    let (inclusion_after, valid_after) = measure(need, scale, point_quantile);
+    Ok(Calibration {
+        method: "split conformal on the validation split",
+        point_quantile,
+        epsilon,
+        scale,
+        conformal_scale: conformal,
+        samples: n,
+        uncoverable,
+        inclusion_before,
+        valid_before,
+        inclusion_after,
+        valid_after,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_scale_is_the_conformal_rank_of_the_step_scores() {
+        // Ten steps, each of one sample needing scale 1..=10; epsilon 0.2 -> rank ceil(11 * 0.8) = 9.
+        let need: Vec<Vec<f64>> = (1..=10).map(|s| vec![s as f64]).collect();
+        let c = calibrate(&need, 1.0, 0.2).unwrap();
+        assert_eq!(c.conformal_scale, 9.0);
+        assert_eq!(c.scale, 9.0);
+        assert!((c.valid_after - 0.9).abs() < 1e-12);
+        assert!((c.valid_before - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_step_is_scored_by_its_point_quantile() {
+        // 95 % of the samples need at most 0.5, one needs 100: with q = 0.95 the step needs 0.5.
+        let mut step = vec![0.5; 19];
+        step.push(100.0);
+        assert_eq!(step_score(&step, 0.95), 0.5);
+        assert_eq!(step_score(&step, 1.0), 100.0);
+        // Already covered at the trained size: the floor at 1 keeps it.
+        let need = vec![step; 30];
+        let c = calibrate(&need, 0.95, 0.05).unwrap();
+        assert_eq!((c.conformal_scale, c.scale), (0.5, 1.0));
+    }
+
+    #[test]
+    fn too_many_uncoverable_steps_are_an_error_that_says_so() {
+        let mut need: Vec<Vec<f64>> = (0..10).map(|_| vec![1.0]).collect();
+        need[0] = vec![f64::INFINITY];
+        need[1] = vec![f64::INFINITY];
+        let e = calibrate(&need, 1.0, 0.1).unwrap_err();
+        assert!(e.contains("2 of 10"), "{e}");
+        assert!(calibrate(&need, 1.0, 0.01).unwrap_err().contains("too few"));
+    }
+}
