@@ -1,28 +1,34 @@
-//! `gmipc eval validity`: closed-loop trials with the model under test driving, measuring how
-//! much of the true footprint V_t its 95 % ellipses contain (paper Sec. IV-C).
+//! `gmipc eval validity|confidence|nav`: the paper's evaluations on held-out scenes, the model
+//! under test driving (closed loop). The metrics live in gmipc_eval::evaluate.
 
 use std::path::PathBuf;
 
 use gmipc_eval::datagen::EVALUATION_BASE;
-use gmipc_eval::metrics::{inclusion_rate, wilson};
-use gmipc_eval::runner::run_trial_with;
+use gmipc_eval::evaluate::{self, Spec};
+use gmipc_eval::runner::Trial;
 use gmipc_eval::write::write_json;
-use gmipc_ipc::{Provider, ProviderKind};
-use gmipc_sim::{Scenario, Scene};
+use gmipc_ipc::ProviderKind;
+use gmipc_sim::Scenario;
 use gpu_kernels::Compute;
-use serde_json::json;
+use serde_json::Value;
+use shared_types::config::GammaMode;
 
 use crate::Failure;
 use crate::scene_cmd::load_config;
 
 #[derive(clap::Subcommand)]
 pub enum Eval {
-    /// Inclusion rate and stepwise validity of a mixture provider in closed loop.
-    Validity(ValidityArgs),
+    /// Inclusion rate, stepwise validity, compactness, area ratio, precision and the Lemma 1
+    /// bound (validity.json).
+    Validity(EvalArgs),
+    /// Solved confidence at equal union area, Table IV (confidence.json).
+    Confidence(EvalArgs),
+    /// Navigation: success, steps, path length, efficiency, control time (nav.json).
+    Nav(EvalArgs),
 }
 
 #[derive(clap::Args)]
-pub struct ValidityArgs {
+pub struct EvalArgs {
     /// A GM-IPC model file (.safetensors), or em, or oracle.
     #[arg(long)]
     model: String,
@@ -40,90 +46,121 @@ pub struct ValidityArgs {
     /// the training data came from.
     #[arg(long, default_value = "model", value_parser = ["model", "oracle"])]
     driver: String,
-    /// Directory for validity.json.
+    /// The planner's gamma: fixed (the paper's Ellip baselines), adaptive (GM-IPC) or auto =
+    /// fixed for models with one or two components, else adaptive.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "adaptive", "fixed"])]
+    gamma: String,
+    /// Directory for the JSON file.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
 }
 
-pub fn run(e: Eval) -> Result<(), Failure> {
-    match e {
-        Eval::Validity(a) => validity(a),
+/// The evaluation spec of the arguments (also used by `gmipc reproduce`).
+pub fn spec(
+    model: &str,
+    scenario: Scenario,
+    trials: usize,
+    seed: u64,
+    config: &Option<PathBuf>,
+    gamma: &str,
+    open_loop: bool,
+) -> Result<Spec, Failure> {
+    let mut config = load_config(config)?;
+    let kind: ProviderKind = model.parse().map_err(Failure::input)?;
+    let components = match &kind {
+        ProviderKind::Model(p) => {
+            Some(gmipc_ipc::persist::load_info(p).map_err(Failure::input)?.architecture.components)
+        }
+        _ => None,
+    };
+    config.planner.gamma_mode = match gamma {
+        "fixed" => GammaMode::Fixed,
+        "adaptive" => GammaMode::Adaptive,
+        _ if components.is_some_and(|k| k <= 2) => GammaMode::Fixed,
+        _ => config.planner.gamma_mode,
+    };
+    if trials == 0 {
+        return Err(Failure::input("--trials must be at least 1"));
     }
+    Ok(Spec { kind, scenario, trials, seed, config, open_loop })
 }
 
-fn validity(args: ValidityArgs) -> Result<(), Failure> {
-    let config = load_config(&args.config)?;
-    let kind: ProviderKind = args.model.parse().map_err(Failure::input)?;
-    let tau = gmipc_planner::chi2_2(config.ipc.rho);
-    let (mut all, mut finals) = (Vec::new(), Vec::new());
-    let mut outcomes = Vec::new();
-    for k in 0..args.trials {
-        let seed = args.seed + k as u64;
-        let mut tested = Provider::new(kind.clone(), &config).map_err(Failure::input)?;
-        let open_loop = args.driver == "oracle";
-        let driver = if open_loop { ProviderKind::Oracle } else { kind.clone() };
-        let driver = Provider::new(driver, &config).map_err(Failure::input)?;
-        let compute = Compute::new(shared_types::config::ComputePolicy::Cpu)
-            .map_err(|e| Failure::runtime(e.to_string()))?;
-        let mut trial_rates = Vec::new();
-        let t = run_trial_with(
-            Scene::generate(args.scenario, seed),
-            &config,
-            driver,
-            compute,
-            seed,
-            |_, u| u,
-            |_, s| {
-                if s.truth_points.is_empty() {
-                    return;
-                }
-                let rate = if open_loop {
-                    let m = tested.mixture(s.map, s.cells, Some((s.truth, s.truth_points)));
-                    inclusion_rate(m.active(), s.truth_points, tau)
-                } else {
-                    inclusion_rate(s.mixture.active(), s.truth_points, tau)
-                };
-                trial_rates.push(rate);
-            },
-        );
-        eprint!("\rtrial {}/{}: {} ({} steps)      ", k + 1, args.trials, t.result.status, t.result.steps);
-        if let Some(&last) = trial_rates.last() {
-            finals.push(last);
-        }
-        all.extend(trial_rates);
-        outcomes.push(t.result.status.clone());
+fn progress(trials: usize) -> impl FnMut(usize, &Trial) {
+    move |k, t| eprint!("\rtrial {}/{trials}: {} ({} steps)      ", k + 1, t.result.status, t.result.steps)
+}
+
+/// Writes `doc` as DIR/NAME.
+pub fn save(out: &std::path::Path, name: &str, doc: &Value) -> Result<PathBuf, Failure> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", out.display())))?;
+    let path = out.join(name);
+    write_json(&path, doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    Ok(path)
+}
+
+pub fn compute() -> Result<Compute, Failure> {
+    let c = Compute::from_env(shared_types::config::ComputePolicy::Auto)
+        .map_err(|e| Failure::runtime(e.to_string()))?;
+    if let Some(w) = &c.report().warning {
+        eprintln!("warning: {w}");
     }
+    Ok(c)
+}
+
+pub fn run(e: Eval) -> Result<(), Failure> {
+    let (a, which) = match e {
+        Eval::Validity(a) => (a, "validity"),
+        Eval::Confidence(a) => (a, "confidence"),
+        Eval::Nav(a) => (a, "nav"),
+    };
+    let spec = spec(&a.model, a.scenario, a.trials, a.seed, &a.config, &a.gamma, a.driver == "oracle")?;
+    let doc = match which {
+        "validity" => evaluate::validity(&spec, &mut compute()?, progress(a.trials)),
+        "confidence" => evaluate::confidence(&spec, &mut compute()?, progress(a.trials)),
+        _ => evaluate::nav(&spec, progress(a.trials)),
+    }
+    .map_err(Failure::runtime)?;
     eprintln!();
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let valid = |v: &[f64]| v.iter().filter(|&&r| r >= 0.95).count();
-    let (va, vf) = (valid(&all), valid(&finals));
-    let doc = json!({
-        "model": args.model, "scenario": args.scenario.as_str(), "seed": args.seed, "driver": args.driver,
-        "inclusion_final": mean(&finals),
-        "inclusion_all": mean(&all),
-        "valid_steps_final_pct": 100.0 * vf as f64 / finals.len().max(1) as f64,
-        "valid_steps_final_pct_wilson95": wilson(vf, finals.len()).map(|v| 100.0 * v),
-        "valid_steps_all_pct": 100.0 * va as f64 / all.len().max(1) as f64,
-        "valid_steps_all_pct_wilson95": wilson(va, all.len()).map(|v| 100.0 * v),
-        "trials": args.trials,
-        "steps": all.len(),
-        "outcomes": outcomes,
-    });
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", args.out.display())))?;
-    let path = args.out.join("validity.json");
-    write_json(&path, &doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-    println!(
-        "{} on {} ({} trials, {} steps with V_t): inclusion all {:.4}, final {:.4}; valid steps all {:.1} %, final {:.1} %",
-        args.model,
-        args.scenario,
-        args.trials,
-        all.len(),
-        mean(&all),
-        mean(&finals),
-        doc["valid_steps_all_pct"].as_f64().unwrap_or(0.0),
-        doc["valid_steps_final_pct"].as_f64().unwrap_or(0.0)
-    );
+    let path = save(&a.out, &format!("{which}.json"), &doc)?;
+    println!("{}", summary(which, &doc));
     println!("wrote {}", path.display());
     Ok(())
+}
+
+/// One line of the figures that matter.
+pub fn summary(which: &str, d: &Value) -> String {
+    let f = |k: &str| d[k].as_f64().unwrap_or(f64::NAN);
+    let head = format!(
+        "{} on {} ({} trials)",
+        d["model"].as_str().unwrap_or("?"),
+        d["scenario"].as_str().unwrap_or("?"),
+        d["trials"]
+    );
+    match which {
+        "validity" => format!(
+            "{head}: inclusion all {:.4}, final {:.4}; valid steps all {:.1} %, final {:.1} %; compactness {:.3}/m^2, area ratio {:.2}, precision {:.3}; Lemma 1 bound {:.4} (measured miscoverage {:.4})",
+            f("inclusion_all"),
+            f("inclusion_final"),
+            f("valid_steps_all_pct"),
+            f("valid_steps_final_pct"),
+            f("compactness_final_mean"),
+            f("area_ratio_final_mean"),
+            f("precision_final_mean"),
+            d["lemma1"]["bound"].as_f64().unwrap_or(f64::NAN),
+            d["lemma1"]["measured_miscoverage"].as_f64().unwrap_or(f64::NAN),
+        ),
+        "confidence" => {
+            format!("{head}: solved confidence {:.3} over {} steps", f("solved_confidence_mean"), d["steps"])
+        }
+        _ => format!(
+            "{head}: success {:.2}, {} collisions, {} timeouts, {:.0} steps, {:.2} m, efficiency {:.3}, control {:.2} ms",
+            f("success_rate"),
+            d["collisions"],
+            d["timeouts"],
+            f("steps_mean"),
+            f("path_length_mean_m"),
+            f("efficiency_mean"),
+            f("ctrl_ms_mean")
+        ),
+    }
 }

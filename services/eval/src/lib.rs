@@ -1,8 +1,10 @@
 //! Evaluation: pictures of scenes and runs (and, as the issues land, metrics, the trial runner
 //! and the paper's tables).
 
+pub mod areas;
 pub mod canvas;
 pub mod datagen;
+pub mod evaluate;
 mod font;
 pub mod metrics;
 pub mod plots;

@@ -19,6 +19,8 @@ pub struct Trial {
     pub mixtures: Vec<Mixture>,
     /// Cells occupied in any step's map.
     pub seen: Vec<u8>,
+    /// Wall time of each step's control computation (mixture provider + MPC), ms.
+    pub ctrl_ms: Vec<f64>,
 }
 
 /// What one step saw, for callers that record training data or metrics.
@@ -53,7 +55,7 @@ pub fn run_trial_with(
     let mut cells = vec![0u8; grid.len()];
     let mut seen = vec![0u8; grid.len()];
     let mut header = OccupancyHeader::default();
-    let (mut rows, mut mixtures) = (Vec::new(), Vec::new());
+    let (mut rows, mut mixtures, mut ctrl_ms) = (Vec::new(), Vec::new(), Vec::new());
     while sim.status() == TrialStatus::Running {
         sim.observe();
         let mut cloud = sim.cloud_header();
@@ -61,8 +63,10 @@ pub fn run_trial_with(
         perception.process(&cloud, sim.cloud(), &mut header, &mut cells);
         let truth_header = sim.truth_header();
         let truth = provider.kind().needs_truth().then_some((&truth_header, sim.truth_points()));
+        let started = std::time::Instant::now();
         let mixture = provider.mixture(&header, &cells, truth);
         let (command, _) = planner.command(&mixture);
+        ctrl_ms.push(started.elapsed().as_secs_f64() * 1e3);
         on_step(
             &sim,
             StepView {
@@ -89,5 +93,5 @@ pub fn run_trial_with(
         sim.apply(u);
     }
     let result = TrialResult::new(&scene, sim.status(), &rows, sim.path_length(), sim.robot().position);
-    Trial { rows, result, mixtures, seen }
+    Trial { rows, result, mixtures, seen, ctrl_ms }
 }

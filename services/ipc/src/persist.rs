@@ -56,7 +56,8 @@ pub fn save(model: &GmIpc, info: &ModelInfo, weights: &Path) -> Result<(), Strin
     write_atomic(&side, json.as_bytes()).map_err(|e| format!("cannot write {}: {e}", side.display()))
 }
 
-pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), String> {
+/// The sidecar of a weights file, checked.
+pub fn load_info(weights: &Path) -> Result<ModelInfo, String> {
     let side = sidecar_path(weights);
     let text = std::fs::read_to_string(&side)
         .map_err(|e| format!("cannot read the model sidecar {}: {e}", side.display()))?;
@@ -81,6 +82,12 @@ pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), Strin
             info.cov_scale
         ));
     }
+    Ok(info)
+}
+
+pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), String> {
+    let info = load_info(weights)?;
+    let a = info.architecture;
     let bytes = std::fs::read(weights).map_err(|e| format!("cannot read {}: {e}", weights.display()))?;
     // A fresh module each time: a failed load may have applied part of the file.
     let mut model = GmIpc::new(&a, device);

@@ -1,0 +1,300 @@
+//! The paper's evaluations (Sec. IV-C, Tables I-IV) on held-out scenes: validity (inclusion,
+//! stepwise validity, compactness, area ratio, precision, the Lemma 1 bound), solved confidence
+//! at equal union area, and navigation. The provider under test drives (closed loop) unless
+//! `open_loop` asks for the data-collection controller to drive.
+
+use gmipc_ipc::{Provider, ProviderKind};
+use gmipc_sim::{Scenario, Scene};
+use gpu_kernels::Compute;
+use serde_json::{Value, json};
+use shared_types::config::{ComputePolicy, Config};
+use shared_types::{Component, Point2};
+
+use crate::areas::{SAMPLES, solved_confidence, step_areas};
+use crate::metrics::{inclusion_rate, wilson};
+use crate::runner::{Trial, run_trial_with};
+
+/// Stepwise validity threshold (paper Sec. IV-C).
+pub const VALID_INCLUSION: f64 = 0.95;
+/// Table IV's target area: this factor times the visible footprint area.
+pub const CONFIDENCE_AREA_FACTOR: f64 = 1.5;
+/// Table IV aggregates over steps: every this many steps with V_t are solved.
+pub const CONFIDENCE_STRIDE: usize = 10;
+/// Lemma 1 is reported at this delta.
+pub const LEMMA1_DELTA: f64 = 0.05;
+
+/// What to evaluate.
+#[derive(Debug, Clone)]
+pub struct Spec {
+    pub kind: ProviderKind,
+    pub scenario: Scenario,
+    pub trials: usize,
+    pub seed: u64,
+    pub config: Config,
+    pub open_loop: bool,
+}
+
+/// One step with a visible obstacle, as the metrics need it.
+struct Seen {
+    components: Vec<Component>,
+    inclusion: f64,
+    footprint: Vec<gmipc_sim::Rect2>,
+    footprint_area: f64,
+    loss: f64,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn std(v: &[f64]) -> f64 {
+    let m = mean(v);
+    (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+fn log_sigmoid(x: f64) -> f64 {
+    if x >= 0.0 { -(-x).exp().ln_1p() } else { x - x.exp().ln_1p() }
+}
+
+/// The inclusion loss of eqs. (5)-(7) for one step, clipped to [0, 1] (Lemma 1's L_incl).
+pub fn clipped_inclusion_loss(components: &[Component], points: &[Point2], tau: f64, s: f64) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let prec: Vec<([f64; 2], [f64; 3], f64)> = components
+        .iter()
+        .map(|c| {
+            let [xx, xy, yy] = c.cov.map(|v| v as f64);
+            let det = xx * yy - xy * xy;
+            (c.mean.map(|v| v as f64), [yy / det, -xy / det, xx / det], c.weight as f64)
+        })
+        .collect();
+    let total: f64 = points
+        .iter()
+        .map(|p| {
+            let sum: f64 = prec
+                .iter()
+                .map(|(m, i, w)| {
+                    let (dx, dy) = (p.x as f64 - m[0], p.y as f64 - m[1]);
+                    let d = i[0] * dx * dx + 2.0 * i[1] * dx * dy + i[2] * dy * dy;
+                    w * log_sigmoid((d - tau) / s)
+                })
+                .sum();
+            // -log(1 - exp(sum)), sum <= 0; capped so one uncovered point cannot dominate.
+            let cover = 1.0 - sum.min(0.0).exp();
+            (-cover.max(1e-12).ln()).min(1.0)
+        })
+        .sum();
+    (total / points.len() as f64).min(1.0)
+}
+
+/// Runs the trials of `spec`, calling `on_trial(k, trial, seen)` after each.
+fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Result<(), String> {
+    let tau = gmipc_planner::chi2_2(spec.config.ipc.rho);
+    let smoothing = match &spec.kind {
+        ProviderKind::Model(p) => gmipc_ipc::persist::load_info(p).map(|i| i.smoothing).unwrap_or(1.0),
+        _ => 1.0,
+    };
+    for k in 0..spec.trials {
+        let seed = spec.seed + k as u64;
+        let scene = Scene::generate(spec.scenario, seed);
+        let mut tested = Provider::new(spec.kind.clone(), &spec.config)?;
+        let driver = if spec.open_loop { ProviderKind::Oracle } else { spec.kind.clone() };
+        let driver = Provider::new(driver, &spec.config)?;
+        let compute = Compute::new(ComputePolicy::Cpu).map_err(|e| e.to_string())?;
+        let mut seen = Vec::new();
+        let trial = run_trial_with(
+            scene.clone(),
+            &spec.config,
+            driver,
+            compute,
+            seed,
+            |_, u| u,
+            |sim, s| {
+                if s.truth_points.is_empty() {
+                    return;
+                }
+                let components = if spec.open_loop {
+                    tested.mixture(s.map, s.cells, Some((s.truth, s.truth_points))).active().to_vec()
+                } else {
+                    s.mixture.active().to_vec()
+                };
+                let footprint: Vec<_> =
+                    sim.visible().iter().flat_map(|&i| scene.obstacles[i].footprint()).collect();
+                seen.push(Seen {
+                    inclusion: inclusion_rate(&components, s.truth_points, tau),
+                    loss: clipped_inclusion_loss(&components, s.truth_points, tau, smoothing),
+                    footprint_area: sim.truth().area(sim.visible()),
+                    footprint,
+                    components,
+                });
+            },
+        );
+        on_trial(k, &trial, seen);
+    }
+    Ok(())
+}
+
+/// validity.json (issue 8 item 4).
+pub fn validity(
+    spec: &Spec,
+    compute: &mut Compute,
+    mut progress: impl FnMut(usize, &Trial),
+) -> Result<Value, String> {
+    let tau = gmipc_planner::chi2_2(spec.config.ipc.rho);
+    let (mut all, mut finals) = (Vec::new(), Vec::new());
+    let (mut compact, mut ratio, mut precision, mut union_se) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut trial_loss, mut trial_miss, mut outcomes) = (Vec::new(), Vec::new(), Vec::new());
+    let mut area_error = None;
+    run(spec, |k, trial, seen| {
+        if let Some(last) = seen.last() {
+            finals.push(last.inclusion);
+            match step_areas(compute, &last.components, tau, &last.footprint, last.inclusion, SAMPLES) {
+                Ok(a) => {
+                    compact.push(a.compactness);
+                    ratio.push(a.area_ratio);
+                    precision.push(a.precision);
+                    if a.union > 0.0 {
+                        union_se.push(a.union_se / a.union);
+                    }
+                }
+                Err(e) => area_error = Some(e),
+            }
+            trial_loss.push(mean(&seen.iter().map(|s| s.loss).collect::<Vec<_>>()));
+            trial_miss.push(1.0 - mean(&seen.iter().map(|s| s.inclusion).collect::<Vec<_>>()));
+        }
+        all.extend(seen.iter().map(|s| s.inclusion));
+        outcomes.push(trial.result.status.clone());
+        progress(k, trial);
+    })?;
+    if let Some(e) = area_error {
+        return Err(format!("union area: {e}"));
+    }
+    let valid = |v: &[f64]| v.iter().filter(|&&r| r >= VALID_INCLUSION).count();
+    let (va, vf) = (valid(&all), valid(&finals));
+    let m = trial_loss.len().max(1) as f64;
+    let hoeffding = (1.0 / LEMMA1_DELTA).ln() / (2.0 * m);
+    let doc = json!({
+        "model": spec.kind.to_string(),
+        "scenario": spec.scenario.as_str(),
+        "seed": spec.seed,
+        "driver": if spec.open_loop { "oracle" } else { "model" },
+        "inclusion_final": mean(&finals),
+        "inclusion_all": mean(&all),
+        "valid_steps_final_pct": 100.0 * vf as f64 / finals.len().max(1) as f64,
+        "valid_steps_all_pct": 100.0 * va as f64 / all.len().max(1) as f64,
+        "valid_steps_final_pct_wilson95": wilson(vf, finals.len()).map(|v| 100.0 * v),
+        "valid_steps_all_pct_wilson95": wilson(va, all.len()).map(|v| 100.0 * v),
+        "compactness_final_mean": mean(&compact),
+        "compactness_final_std": std(&compact),
+        "area_ratio_final_mean": mean(&ratio),
+        "precision_final_mean": mean(&precision),
+        "union_area_relative_se_max": union_se.iter().cloned().fold(0.0, f64::max),
+        "area_samples": SAMPLES,
+        "lemma1": {
+            "delta": LEMMA1_DELTA,
+            "trials": trial_loss.len(),
+            "empirical_clipped_inclusion_loss": mean(&trial_loss),
+            "bound": mean(&trial_loss) + hoeffding.sqrt(),
+            "measured_miscoverage": mean(&trial_miss),
+        },
+        "trials": spec.trials,
+        "steps": all.len(),
+        "outcomes": outcomes,
+    });
+    Ok(doc)
+}
+
+/// confidence.json: the rho at which the union has CONFIDENCE_AREA_FACTOR times the visible
+/// footprint area, averaged over every CONFIDENCE_STRIDE-th step with V_t of every trial.
+pub fn confidence(
+    spec: &Spec,
+    compute: &mut Compute,
+    mut progress: impl FnMut(usize, &Trial),
+) -> Result<Value, String> {
+    let mut solved = Vec::new();
+    let mut error = None;
+    run(spec, |k, trial, seen| {
+        for s in seen.iter().step_by(CONFIDENCE_STRIDE) {
+            match solved_confidence(
+                compute,
+                &s.components,
+                CONFIDENCE_AREA_FACTOR * s.footprint_area,
+                SAMPLES / 4,
+            ) {
+                Ok(r) => solved.push(r),
+                Err(e) => error = Some(e),
+            }
+        }
+        progress(k, trial);
+    })?;
+    if let Some(e) = error {
+        return Err(format!("union area: {e}"));
+    }
+    Ok(json!({
+        "model": spec.kind.to_string(),
+        "scenario": spec.scenario.as_str(),
+        "seed": spec.seed,
+        "solved_confidence_mean": mean(&solved),
+        "solved_confidence_std": std(&solved),
+        "area_factor": CONFIDENCE_AREA_FACTOR,
+        "steps": solved.len(),
+        "trials": spec.trials,
+    }))
+}
+
+/// nav.json: success = goal within 500 steps without collision.
+pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Value, String> {
+    let (mut success, mut collisions, mut timeouts) = (0usize, 0usize, 0usize);
+    let (mut steps, mut length, mut efficiency, mut ctrl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    run(spec, |k, trial, _| {
+        let r = &trial.result;
+        if r.success {
+            success += 1;
+            steps.push(r.steps as f64);
+            length.push(r.path_length_m);
+        }
+        collisions += r.collided as usize;
+        timeouts += (!r.success && !r.collided) as usize;
+        efficiency.extend(r.path_efficiency);
+        ctrl.extend(trial.ctrl_ms.iter().copied());
+        progress(k, trial);
+    })?;
+    let n = spec.trials;
+    Ok(json!({
+        "model": spec.kind.to_string(),
+        "scenario": spec.scenario.as_str(),
+        "seed": spec.seed,
+        "trials": n,
+        "success_rate": success as f64 / n.max(1) as f64,
+        "success_rate_wilson95": wilson(success, n),
+        "steps_mean": mean(&steps),
+        "path_length_mean_m": mean(&length),
+        "efficiency_mean": mean(&efficiency),
+        "ctrl_ms_mean": mean(&ctrl),
+        "collisions": collisions,
+        "collision_rate_wilson95": wilson(collisions, n),
+        "timeouts": timeouts,
+        "note": "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step",
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_clipped_loss_is_small_inside_and_one_far_outside() {
+        let c = [Component { mean: [0.0, 0.0], cov: [0.01, 0.0, 0.01], weight: 1.0 }];
+        let inside = [Point2 { x: 0.0, y: 0.0 }];
+        let far = [Point2 { x: 3.0, y: 0.0 }];
+        let tau = 5.991;
+        assert!(clipped_inclusion_loss(&c, &inside, tau, 0.5) < 1e-4);
+        assert_eq!(clipped_inclusion_loss(&c, &far, tau, 0.5), 1.0);
+        assert_eq!(clipped_inclusion_loss(&[], &far, tau, 0.5), 1.0);
+        // It bounds the hard miscoverage of a half-covered set from above.
+        let half = [inside[0], far[0]];
+        assert!(clipped_inclusion_loss(&c, &half, tau, 0.5) >= 1.0 - inclusion_rate(&c, &half, tau));
+    }
+}
