@@ -50,6 +50,10 @@ pub struct EvalArgs {
     /// fixed for models with one or two components, else adaptive.
     #[arg(long, default_value = "auto", value_parser = ["auto", "adaptive", "fixed"])]
     gamma: String,
+    /// validity only: also write confidence.json from the same trials (what `gmipc reproduce`
+    /// does, so Tables I and IV share their trials).
+    #[arg(long)]
+    with_confidence: bool,
     /// Directory for the JSON file.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -115,6 +119,16 @@ pub fn run(e: Eval) -> Result<(), Failure> {
     };
     let spec = spec(&a.model, a.scenario, a.trials, a.seed, &a.config, &a.gamma, a.driver == "oracle")?;
     let doc = match which {
+        "validity" if a.with_confidence => {
+            evaluate::validity_and_confidence(&spec, &mut compute()?, progress(a.trials)).and_then(
+                |(v, c)| {
+                    let path = save(&a.out, "confidence.json", &c).map_err(|f| f.message)?;
+                    println!("{}", summary("confidence", &c));
+                    println!("wrote {}", path.display());
+                    Ok(v)
+                },
+            )
+        }
         "validity" => evaluate::validity(&spec, &mut compute()?, progress(a.trials)),
         "confidence" => evaluate::confidence(&spec, &mut compute()?, progress(a.trials)),
         _ => evaluate::nav(&spec, progress(a.trials)),

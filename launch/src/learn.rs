@@ -334,7 +334,8 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         info
     } else {
         let tau = gmipc_planner::chi2_2(opts.rho);
-        let need = needed_scales(&model, &calib_split, tau, &device);
+        let min_weight = shared_types::config::IpcConfig::default().min_weight;
+        let need = needed_scales(&model, &calib_split, tau, min_weight, &device);
         let c = calibrate(&need, args.calibration_quantile, args.calibration_epsilon).map_err(|e| {
             Failure::runtime(format!(
                 "calibration failed: {e} (--no-calibration serves the network as trained)"

@@ -4,8 +4,10 @@ mod bench;
 mod eval_cmd;
 mod info;
 mod learn;
+mod reproduce;
 mod run;
 mod scene_cmd;
+mod tables;
 
 use std::process::ExitCode;
 
@@ -56,6 +58,12 @@ enum Command {
     /// Evaluate a mixture provider (a model file, em or oracle) on held-out scenes.
     #[command(subcommand)]
     Eval(eval_cmd::Eval),
+    /// The paper's experiments end to end: data, every model, every evaluation, Tables I-IV
+    /// (Markdown and CSV) and figures (PNG), two jobs at a time, progress on stdout.
+    ///
+    /// `--quick` is a minutes-long version of the same chain (used by the tests); `--models DIR`
+    /// evaluates existing models (such as the shipped models/) instead of training.
+    Reproduce(reproduce::Args),
     /// Measure a part of the pipeline and print its figures (median, p90, p99).
     #[command(subcommand)]
     Bench(bench::Bench),
@@ -90,6 +98,7 @@ fn main() -> ExitCode {
         Command::Eval(e) => eval_cmd::run(e),
         Command::Train(args) => learn::train_cmd(args),
         Command::Bench(b) => bench::run(b),
+        Command::Reproduce(a) => reproduce::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -143,11 +143,16 @@ impl GridConfig {
 pub struct IpcConfig {
     /// Confidence of each ellipse: tau = chi^2_{2,rho}.
     pub rho: f64,
+    /// A learned mixture's components with weight below this are inactive: not published, so
+    /// neither a barrier nor part of the union that inclusion and area are measured on (the
+    /// paper's sets "activate only the components needed"; the planner's own
+    /// weight_threshold applies on top).
+    pub min_weight: f64,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
-        Self { rho: 0.95 }
+        Self { rho: 0.95, min_weight: 0.05 }
     }
 }
 
@@ -453,6 +458,7 @@ impl Config {
         }
         in_range("planner.slack_bound", p.slack_bound, 0.0, 1e6)?;
         in_range("planner.weight_threshold", p.weight_threshold, 0.0, 1.0)?;
+        in_range("ipc.min_weight", self.ipc.min_weight, 0.0, 1.0)?;
         for (key, v) in [
             ("planner.gamma_fixed", p.gamma_fixed),
             ("planner.gamma_min", p.gamma_min),

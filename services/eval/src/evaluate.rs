@@ -135,75 +135,148 @@ fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Resul
     Ok(())
 }
 
+/// Table I's figures, trial by trial.
+#[derive(Default)]
+struct ValidityAcc {
+    all: Vec<f64>,
+    finals: Vec<f64>,
+    compact: Vec<f64>,
+    ratio: Vec<f64>,
+    precision: Vec<f64>,
+    union_se: Vec<f64>,
+    trial_loss: Vec<f64>,
+    trial_miss: Vec<f64>,
+    outcomes: Vec<String>,
+}
+
+impl ValidityAcc {
+    fn add(&mut self, compute: &mut Compute, tau: f64, trial: &Trial, seen: &[Seen]) -> Result<(), String> {
+        if let Some(last) = seen.last() {
+            self.finals.push(last.inclusion);
+            let a = step_areas(compute, &last.components, tau, &last.footprint, last.inclusion, SAMPLES)
+                .map_err(|e| format!("union area: {e}"))?;
+            self.compact.push(a.compactness);
+            self.ratio.push(a.area_ratio);
+            self.precision.push(a.precision);
+            if a.union > 0.0 {
+                self.union_se.push(a.union_se / a.union);
+            }
+            self.trial_loss.push(mean(&seen.iter().map(|s| s.loss).collect::<Vec<_>>()));
+            self.trial_miss.push(1.0 - mean(&seen.iter().map(|s| s.inclusion).collect::<Vec<_>>()));
+        }
+        self.all.extend(seen.iter().map(|s| s.inclusion));
+        self.outcomes.push(trial.result.status.clone());
+        Ok(())
+    }
+
+    fn doc(&self, spec: &Spec) -> Value {
+        let valid = |v: &[f64]| v.iter().filter(|&&r| r >= VALID_INCLUSION).count();
+        let (all, finals) = (&self.all, &self.finals);
+        let (va, vf) = (valid(all), valid(finals));
+        let m = self.trial_loss.len().max(1) as f64;
+        let hoeffding = ((1.0 / LEMMA1_DELTA).ln() / (2.0 * m)).sqrt();
+        json!({
+            "model": spec.kind.to_string(),
+            "scenario": spec.scenario.as_str(),
+            "seed": spec.seed,
+            "driver": if spec.open_loop { "oracle" } else { "model" },
+            "inclusion_final": mean(finals),
+            "inclusion_all": mean(all),
+            "valid_steps_final_pct": 100.0 * vf as f64 / finals.len().max(1) as f64,
+            "valid_steps_all_pct": 100.0 * va as f64 / all.len().max(1) as f64,
+            "valid_steps_final_pct_wilson95": wilson(vf, finals.len()).map(|v| 100.0 * v),
+            "valid_steps_all_pct_wilson95": wilson(va, all.len()).map(|v| 100.0 * v),
+            "compactness_final_mean": mean(&self.compact),
+            "compactness_final_std": std(&self.compact),
+            "area_ratio_final_mean": mean(&self.ratio),
+            "precision_final_mean": mean(&self.precision),
+            "union_area_relative_se_max": self.union_se.iter().cloned().fold(0.0, f64::max),
+            "area_samples": SAMPLES,
+            "lemma1": {
+                "delta": LEMMA1_DELTA,
+                "trials": self.trial_loss.len(),
+                "empirical_clipped_inclusion_loss": mean(&self.trial_loss),
+                "bound": mean(&self.trial_loss) + hoeffding,
+                "measured_miscoverage": mean(&self.trial_miss),
+            },
+            "trials": spec.trials,
+            "steps": all.len(),
+            "outcomes": self.outcomes,
+        })
+    }
+}
+
+/// Table IV's solved confidences, trial by trial.
+#[derive(Default)]
+struct ConfidenceAcc {
+    solved: Vec<f64>,
+}
+
+impl ConfidenceAcc {
+    fn add(&mut self, compute: &mut Compute, seen: &[Seen]) -> Result<(), String> {
+        for s in seen.iter().step_by(CONFIDENCE_STRIDE) {
+            let target = CONFIDENCE_AREA_FACTOR * s.footprint_area;
+            self.solved.push(
+                solved_confidence(compute, &s.components, target, SAMPLES / 4)
+                    .map_err(|e| format!("union area: {e}"))?,
+            );
+        }
+        Ok(())
+    }
+
+    fn doc(&self, spec: &Spec) -> Value {
+        json!({
+            "model": spec.kind.to_string(),
+            "scenario": spec.scenario.as_str(),
+            "seed": spec.seed,
+            "solved_confidence_mean": mean(&self.solved),
+            "solved_confidence_std": std(&self.solved),
+            "area_factor": CONFIDENCE_AREA_FACTOR,
+            "step_stride": CONFIDENCE_STRIDE,
+            "steps": self.solved.len(),
+            "trials": spec.trials,
+        })
+    }
+}
+
+/// validity.json and confidence.json from the same trials (either may be skipped).
+fn validity_confidence(
+    spec: &Spec,
+    compute: &mut Compute,
+    mut progress: impl FnMut(usize, &Trial),
+    want: [bool; 2],
+) -> Result<(Value, Value), String> {
+    let tau = gmipc_planner::chi2_2(spec.config.ipc.rho);
+    let (mut v, mut c) = (ValidityAcc::default(), ConfidenceAcc::default());
+    let mut error = None;
+    run(spec, |k, trial, seen| {
+        if error.is_none() {
+            let r = (|| {
+                if want[0] {
+                    v.add(compute, tau, trial, &seen)?;
+                }
+                if want[1] {
+                    c.add(compute, &seen)?;
+                }
+                Ok::<(), String>(())
+            })();
+            error = r.err();
+        }
+        progress(k, trial);
+    })?;
+    if let Some(e) = error {
+        return Err(e);
+    }
+    Ok((v.doc(spec), c.doc(spec)))
+}
+
 /// validity.json (issue 8 item 4).
 pub fn validity(
     spec: &Spec,
     compute: &mut Compute,
-    mut progress: impl FnMut(usize, &Trial),
+    progress: impl FnMut(usize, &Trial),
 ) -> Result<Value, String> {
-    let tau = gmipc_planner::chi2_2(spec.config.ipc.rho);
-    let (mut all, mut finals) = (Vec::new(), Vec::new());
-    let (mut compact, mut ratio, mut precision, mut union_se) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut trial_loss, mut trial_miss, mut outcomes) = (Vec::new(), Vec::new(), Vec::new());
-    let mut area_error = None;
-    run(spec, |k, trial, seen| {
-        if let Some(last) = seen.last() {
-            finals.push(last.inclusion);
-            match step_areas(compute, &last.components, tau, &last.footprint, last.inclusion, SAMPLES) {
-                Ok(a) => {
-                    compact.push(a.compactness);
-                    ratio.push(a.area_ratio);
-                    precision.push(a.precision);
-                    if a.union > 0.0 {
-                        union_se.push(a.union_se / a.union);
-                    }
-                }
-                Err(e) => area_error = Some(e),
-            }
-            trial_loss.push(mean(&seen.iter().map(|s| s.loss).collect::<Vec<_>>()));
-            trial_miss.push(1.0 - mean(&seen.iter().map(|s| s.inclusion).collect::<Vec<_>>()));
-        }
-        all.extend(seen.iter().map(|s| s.inclusion));
-        outcomes.push(trial.result.status.clone());
-        progress(k, trial);
-    })?;
-    if let Some(e) = area_error {
-        return Err(format!("union area: {e}"));
-    }
-    let valid = |v: &[f64]| v.iter().filter(|&&r| r >= VALID_INCLUSION).count();
-    let (va, vf) = (valid(&all), valid(&finals));
-    let m = trial_loss.len().max(1) as f64;
-    let hoeffding = (1.0 / LEMMA1_DELTA).ln() / (2.0 * m);
-    let doc = json!({
-        "model": spec.kind.to_string(),
-        "scenario": spec.scenario.as_str(),
-        "seed": spec.seed,
-        "driver": if spec.open_loop { "oracle" } else { "model" },
-        "inclusion_final": mean(&finals),
-        "inclusion_all": mean(&all),
-        "valid_steps_final_pct": 100.0 * vf as f64 / finals.len().max(1) as f64,
-        "valid_steps_all_pct": 100.0 * va as f64 / all.len().max(1) as f64,
-        "valid_steps_final_pct_wilson95": wilson(vf, finals.len()).map(|v| 100.0 * v),
-        "valid_steps_all_pct_wilson95": wilson(va, all.len()).map(|v| 100.0 * v),
-        "compactness_final_mean": mean(&compact),
-        "compactness_final_std": std(&compact),
-        "area_ratio_final_mean": mean(&ratio),
-        "precision_final_mean": mean(&precision),
-        "union_area_relative_se_max": union_se.iter().cloned().fold(0.0, f64::max),
-        "area_samples": SAMPLES,
-        "lemma1": {
-            "delta": LEMMA1_DELTA,
-            "trials": trial_loss.len(),
-            "empirical_clipped_inclusion_loss": mean(&trial_loss),
-            "bound": mean(&trial_loss) + hoeffding.sqrt(),
-            "measured_miscoverage": mean(&trial_miss),
-        },
-        "trials": spec.trials,
-        "steps": all.len(),
-        "outcomes": outcomes,
-    });
-    Ok(doc)
+    Ok(validity_confidence(spec, compute, progress, [true, false])?.0)
 }
 
 /// confidence.json: the rho at which the union has CONFIDENCE_AREA_FACTOR times the visible
@@ -211,37 +284,18 @@ pub fn validity(
 pub fn confidence(
     spec: &Spec,
     compute: &mut Compute,
-    mut progress: impl FnMut(usize, &Trial),
+    progress: impl FnMut(usize, &Trial),
 ) -> Result<Value, String> {
-    let mut solved = Vec::new();
-    let mut error = None;
-    run(spec, |k, trial, seen| {
-        for s in seen.iter().step_by(CONFIDENCE_STRIDE) {
-            match solved_confidence(
-                compute,
-                &s.components,
-                CONFIDENCE_AREA_FACTOR * s.footprint_area,
-                SAMPLES / 4,
-            ) {
-                Ok(r) => solved.push(r),
-                Err(e) => error = Some(e),
-            }
-        }
-        progress(k, trial);
-    })?;
-    if let Some(e) = error {
-        return Err(format!("union area: {e}"));
-    }
-    Ok(json!({
-        "model": spec.kind.to_string(),
-        "scenario": spec.scenario.as_str(),
-        "seed": spec.seed,
-        "solved_confidence_mean": mean(&solved),
-        "solved_confidence_std": std(&solved),
-        "area_factor": CONFIDENCE_AREA_FACTOR,
-        "steps": solved.len(),
-        "trials": spec.trials,
-    }))
+    Ok(validity_confidence(spec, compute, progress, [false, true])?.1)
+}
+
+/// Both from one set of trials.
+pub fn validity_and_confidence(
+    spec: &Spec,
+    compute: &mut Compute,
+    progress: impl FnMut(usize, &Trial),
+) -> Result<(Value, Value), String> {
+    validity_confidence(spec, compute, progress, [true, true])
 }
 
 /// nav.json: success = goal within 500 steps without collision.

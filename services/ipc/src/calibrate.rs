@@ -37,9 +37,16 @@ pub struct Calibration {
     pub valid_after: f64,
 }
 
-/// Per step of `split`: for every stored V_t sample, d^2 / tau to the nearest component in
-/// Mahalanobis terms (infinity without components): the scale that sample needs.
-pub fn needed_scales(model: &GmIpc, split: &Split, tau: f64, device: &Device) -> Vec<Vec<f64>> {
+/// Per step of `split`: for every stored V_t sample, d^2 / tau to the nearest active component
+/// (weight >= `min_weight`, as the provider serves them) in Mahalanobis terms (infinity without
+/// one): the scale that sample needs.
+pub fn needed_scales(
+    model: &GmIpc,
+    split: &Split,
+    tau: f64,
+    min_weight: f64,
+    device: &Device,
+) -> Vec<Vec<f64>> {
     let opts = TrainOptions::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let mut out = Vec::with_capacity(split.steps());
@@ -50,6 +57,7 @@ pub fn needed_scales(model: &GmIpc, split: &Split, tau: f64, device: &Device) ->
         let m = model.forward(b.maps, b.states);
         let get = |t: Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
         let (means, covs) = (get(m.means), get(m.covs));
+        let weights = m.weights.into_data().try_into_vec_as::<f64>().unwrap_or_default();
         let k = model.components();
         for (j, &n) in chunk.iter().enumerate() {
             split.map(n, &mut map);
@@ -63,6 +71,7 @@ pub fn needed_scales(model: &GmIpc, split: &Split, tau: f64, device: &Device) ->
                         return f64::INFINITY;
                     }
                     (0..k)
+                        .filter(|&i| weights[j * k + i] >= min_weight)
                         .map(|i| {
                             let c = &covs[(j * k + i) * 3..(j * k + i) * 3 + 3];
                             let mu = &means[(j * k + i) * 2..(j * k + i) * 2 + 2];

@@ -1,12 +1,23 @@
 //! The GM-IPC network of paper Fig. 1(b): a shallow convolutional encoder over the occupancy
-//! map, a small MLP over the robot state, one fusion layer and three linear heads for the
-//! means, the covariances (Cholesky factors with softplus diagonals plus a ridge, so every
-//! Sigma is strictly positive definite) and the weights (sigmoid, in (0, 1)).
+//! map, a small MLP over the robot state, one fusion layer and three heads for the means, the
+//! covariances (Cholesky factors with softplus diagonals plus a ridge, so every Sigma is
+//! strictly positive definite) and the weights (sigmoid, in (0, 1)).
+//!
+//! The heads are where this network departs from plain linear heads: each component has an
+//! attention map (a softmax over the occupied ones of the 32 x 32 cells of the second encoder
+//! layer, logits from a 3x3 convolution), and its mean is the attention's centre of mass plus a bounded offset from the
+//! fused features, its covariance g * (the attention's second moment) + L L^T + ridge, with g >= 0
+//! and the Cholesky factor L from the fused features. Linear heads over the flattened features
+//! had to learn where the obstacles are from 5k samples and made up for their error with one
+//! ellipse over half the arena (docs/RESULTS.md); moment-matched attention starts from the shape
+//! of the cells it attends to.
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d, Relu};
 use burn::prelude::*;
-use burn::tensor::activation::{sigmoid, softplus};
+use burn::tensor::activation::{sigmoid, softmax, softplus};
+use burn::tensor::module::max_pool2d;
+use burn::tensor::ops::MaxPoolOptions;
 use serde::{Deserialize, Serialize};
 
 use crate::losses::MixtureTensors;
@@ -21,6 +32,10 @@ const MIN_FACTOR: f64 = 0.02;
 pub const STATE_FEATURES: usize = 8;
 const CHANNELS: [usize; 4] = [8, 16, 32, 32];
 const STATE_HIDDEN: usize = 32;
+/// Largest offset of a mean from its soft-argmax (m).
+const MEAN_OFFSET: f64 = 0.5;
+/// Added to the attention logits of empty cells: e^-50 of the attention's mass.
+const OFF_MAP_LOGIT: f64 = 50.0;
 
 /// The architecture; saved beside the weights so a model file says what it is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -41,6 +56,7 @@ pub struct GmIpc {
     state2: Linear,
     fuse: Linear,
     mean_head: Linear,
+    attention: Conv2d,
     cov_head: Linear,
     weight_head: Linear,
     relu: Relu,
@@ -68,7 +84,10 @@ impl GmIpc {
             state2: LinearConfig::new(STATE_HIDDEN, STATE_HIDDEN).init(device),
             fuse: LinearConfig::new(flat + STATE_HIDDEN, arch.fusion).init(device),
             mean_head: LinearConfig::new(arch.fusion, 2 * k).init(device),
-            cov_head: LinearConfig::new(arch.fusion, 3 * k).init(device),
+            attention: Conv2dConfig::new([CHANNELS[1], k], [3, 3])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .init(device),
+            cov_head: LinearConfig::new(arch.fusion, 4 * k).init(device),
             weight_head: LinearConfig::new(arch.fusion, k).init(device),
             relu: Relu::new(),
             components: k,
@@ -92,9 +111,10 @@ impl GmIpc {
             .sub_scalar(1.0);
         let xs = ramp.clone().reshape([1, 1, 1, g]).expand([b, 1, g, g]);
         let ys = ramp.reshape([1, 1, g, 1]).expand([b, 1, g, g]);
+        let occupied = max_pool2d(maps.clone(), MaxPoolOptions::new([4, 4]));
         let x = self.relu.forward(self.conv1.forward(Tensor::cat(vec![maps, xs, ys], 1)));
-        let x = self.relu.forward(self.conv2.forward(x));
-        let x = self.relu.forward(self.conv3.forward(x));
+        let x2 = self.relu.forward(self.conv2.forward(x));
+        let x = self.relu.forward(self.conv3.forward(x2.clone()));
         let x = self.relu.forward(self.conv4.forward(x));
         let [b, c, h, w] = x.dims();
         let x = x.reshape([b, c * h * w]);
@@ -102,17 +122,56 @@ impl GmIpc {
         let s = self.relu.forward(self.state2.forward(s));
         let f = self.relu.forward(self.fuse.forward(Tensor::cat(vec![x, s], 1)));
         let k = self.components;
-        let means = self.mean_head.forward(f.clone()).tanh().mul_scalar(ARENA_HALF).reshape([b, k, 2]);
-        let raw = self.cov_head.forward(f.clone()).reshape([b, k, 3]);
+        let (centre, moment) = self.attend(x2, occupied);
+        let means =
+            centre + self.mean_head.forward(f.clone()).tanh().mul_scalar(MEAN_OFFSET).reshape([b, k, 2]);
+        let raw = self.cov_head.forward(f.clone()).reshape([b, k, 4]);
         let l11 = softplus(raw.clone().slice([0..b, 0..k, 0..1]), 1.0) * FACTOR_SCALE + MIN_FACTOR;
         let l21 = raw.clone().slice([0..b, 0..k, 1..2]) * FACTOR_SCALE;
-        let l22 = softplus(raw.slice([0..b, 0..k, 2..3]), 1.0) * FACTOR_SCALE + MIN_FACTOR;
-        let xx = l11.clone().powi_scalar(2) + RIDGE;
-        let xy = l11 * l21.clone();
-        let yy = l21.powi_scalar(2) + l22.powi_scalar(2) + RIDGE;
+        let l22 = softplus(raw.clone().slice([0..b, 0..k, 2..3]), 1.0) * FACTOR_SCALE + MIN_FACTOR;
+        let gain = softplus(raw.slice([0..b, 0..k, 3..4]), 1.0);
+        let m = |i: usize| moment.clone().slice([0..b, 0..k, i..i + 1]) * gain.clone();
+        let xx = l11.clone().powi_scalar(2) + RIDGE + m(0);
+        let xy = l11 * l21.clone() + m(1);
+        let yy = l21.powi_scalar(2) + l22.powi_scalar(2) + RIDGE + m(2);
         let covs = Tensor::cat(vec![xx, xy, yy], 2);
         let weights = sigmoid(self.weight_head.forward(f)).clamp(1e-6, 1.0);
         MixtureTensors { means, covs, weights }
+    }
+}
+
+impl GmIpc {
+    /// [B, C, H, W] features over the arena and [B, 1, H, W] occupancy (1 where the map has a
+    /// cell) -> per component the attention's centre of mass [B, K, 2] (m) and second central
+    /// moment [B, K, 3] (xx, xy, yy; m^2, each cell counted as the uniform square it is). The
+    /// attention only goes to occupied cells, so a component is a soft cluster of what was
+    /// perceived (with an empty map it spreads evenly; the provider serves nothing then).
+    fn attend(&self, features: Tensor<4>, occupied: Tensor<4>) -> (Tensor<3>, Tensor<3>) {
+        let [b, _, h, w] = features.dims();
+        let k = self.components;
+        let device = features.device();
+        let mask = (occupied.reshape([b, 1, h * w]) - 1.0) * OFF_MAP_LOGIT;
+        let attn = softmax(self.attention.forward(features).reshape([b, k, h * w]) + mask, 2);
+        let centre = |n: usize| {
+            Tensor::<1, Int>::arange(0..n as i64, &device)
+                .float()
+                .add_scalar(0.5)
+                .mul_scalar(2.0 * ARENA_HALF / n as f64)
+                .sub_scalar(ARENA_HALF)
+        };
+        // Row-major cells: x varies fastest.
+        let xs = centre(w).reshape([1, w]).expand([h, w]).reshape([1, 1, h * w]);
+        let ys = centre(h).reshape([h, 1]).expand([h, w]).reshape([1, 1, h * w]);
+        let ex = (attn.clone() * xs.clone()).sum_dim(2);
+        let ey = (attn.clone() * ys.clone()).sum_dim(2);
+        // Central moments from centred coordinates (no cancellation of large squares).
+        let dx = xs - ex.clone();
+        let dy = ys - ey.clone();
+        let cell = (2.0 * ARENA_HALF / w as f64).powi(2) / 12.0;
+        let sxx = (attn.clone() * dx.clone().powi_scalar(2)).sum_dim(2) + cell;
+        let sxy = (attn.clone() * dx * dy.clone()).sum_dim(2);
+        let syy = (attn * dy.powi_scalar(2)).sum_dim(2) + cell;
+        (Tensor::cat(vec![ex, ey], 2), Tensor::cat(vec![sxx, sxy, syy], 2))
     }
 }
 

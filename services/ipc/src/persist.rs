@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::write_atomic;
 use crate::model::{Architecture, GmIpc};
 
-pub const FORMAT: &str = "gmipc-gm-ipc-1";
+pub const FORMAT: &str = "gmipc-gm-ipc-2";
 
 /// The sidecar: everything needed to rebuild and use the network.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -120,6 +120,7 @@ pub struct Provider {
     kind: ProviderKind,
     learned: Option<Learned>,
     tau: f64,
+    min_weight: f64,
     cell: f64,
     spacing: f64,
     points: Vec<[f64; 2]>,
@@ -136,6 +137,7 @@ impl Provider {
             kind,
             learned,
             tau: chi2_2(config.ipc.rho),
+            min_weight: config.ipc.min_weight,
             cell: config.grid.spec().cell_size as f64,
             spacing: config.truth.sample_spacing,
             points: Vec::new(),
@@ -188,7 +190,8 @@ impl Provider {
             (ProviderKind::Oracle, None) => (Vec::new(), |_| 1.0),
             (ProviderKind::Model(_), _) => {
                 let learned = self.learned.as_ref().expect("loaded in new");
-                let comps = learned.infer(header, cells);
+                let mut comps = learned.infer(header, cells);
+                comps.retain(|g| g.weight >= self.min_weight);
                 (comps, |g| g.weight)
             }
         };

@@ -1,0 +1,232 @@
+//! `gmipc reproduce`: the paper's Experiments section end to end (data, every model, every
+//! evaluation, Tables I-IV as Markdown and CSV, figures as PNG). Each piece of work is this
+//! very program run as a child (`gmipc datagen|train|eval ...`) with its own log, two at a
+//! time (the machine has two cores); a failed job stops the run and names its log.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Instant;
+
+use gmipc_eval::datagen::EVALUATION_BASE;
+use serde_json::Value;
+
+use crate::Failure;
+use crate::tables;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A small version (a few trials and one epoch everywhere) that checks the whole chain.
+    #[arg(long)]
+    quick: bool,
+    /// Output directory: data/, models/, eval/, logs/, tables/, figures/.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Use the models in this directory (for example the shipped models/) instead of
+    /// generating data and training.
+    #[arg(long, value_name = "DIR")]
+    models: Option<PathBuf>,
+    /// Jobs run at once.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+}
+
+pub const SCENARIOS: [&str; 4] = ["chair", "sofa", "multi-sofa", "mixed"];
+
+/// The protocol's sizes (issue "Reproduce the paper"; sized so the full run fits an hour on
+/// two cores, docs/RESULTS.md has the measured time).
+struct Sizes {
+    data_trials: usize,
+    epochs: usize,
+    validity_trials: usize,
+    nav_trials: usize,
+}
+
+const FULL: Sizes = Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50 };
+const QUICK: Sizes = Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1 };
+
+/// A model of the paper: (file stem, scenario its data comes from, K, extra train flags).
+pub fn models() -> Vec<(String, &'static str, usize, Vec<&'static str>)> {
+    let mut v = Vec::new();
+    for s in SCENARIOS {
+        let k = if s == "chair" || s == "sofa" { 5 } else { 7 };
+        v.push((format!("gm-ipc-{s}"), s, k, vec![]));
+        v.push((format!("ellip-1-{s}"), s, 1, vec![]));
+        if s == "multi-sofa" || s == "mixed" {
+            v.push((format!("ellip-2-{s}"), s, 2, vec![]));
+        }
+    }
+    v.push(("gm-ipc-sofa-no-nll".into(), "sofa", 5, vec!["--no-nll"]));
+    v.push(("gm-ipc-sofa-no-empty".into(), "sofa", 5, vec!["--no-empty"]));
+    v
+}
+
+struct Job {
+    name: String,
+    args: Vec<String>,
+    after: Vec<String>,
+}
+
+fn job(name: impl Into<String>, args: &[&str], after: Vec<String>) -> Job {
+    Job { name: name.into(), args: args.iter().map(|s| s.to_string()).collect(), after }
+}
+
+fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
+    let out = a.out.display().to_string();
+    let md = models_dir.display().to_string();
+    let mut jobs = Vec::new();
+    if a.models.is_none() {
+        for s in SCENARIOS {
+            let data = format!("{out}/data/{s}");
+            let n = sizes.data_trials.to_string();
+            jobs.push(job(
+                format!("datagen {s}"),
+                &["datagen", "--scenario", s, "--trials", &n, "--out", &data, "--force"],
+                vec![],
+            ));
+        }
+        for (name, s, k, flags) in models() {
+            let (data, k, e) = (format!("{out}/data/{s}"), k.to_string(), sizes.epochs.to_string());
+            let file = format!("{md}/{name}.safetensors");
+            let mut args = vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &file];
+            if a.quick {
+                // Two calibration trials are too few for epsilon 0.02.
+                args.push("--no-calibration");
+            }
+            args.extend(flags.iter().copied());
+            jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s}")]));
+        }
+    }
+    let seed = EVALUATION_BASE.to_string();
+    for (name, s, _, _) in models() {
+        let file = format!("{md}/{name}.safetensors");
+        let dir = format!("{out}/eval/{name}");
+        let n = sizes.validity_trials.to_string();
+        let after = if a.models.is_none() { vec![format!("train {name}")] } else { vec![] };
+        jobs.push(job(
+            format!("validity {name}"),
+            &[
+                "eval",
+                "validity",
+                "--with-confidence",
+                "--model",
+                &file,
+                "--scenario",
+                s,
+                "--trials",
+                &n,
+                "--seed",
+                &seed,
+                "--out",
+                &dir,
+            ],
+            after.clone(),
+        ));
+        if (s == "multi-sofa" || s == "mixed") && !name.contains("no-") {
+            let n = sizes.nav_trials.to_string();
+            jobs.push(job(
+                format!("nav {name}"),
+                &[
+                    "eval",
+                    "nav",
+                    "--model",
+                    &file,
+                    "--scenario",
+                    s,
+                    "--trials",
+                    &n,
+                    "--seed",
+                    &seed,
+                    "--out",
+                    &dir,
+                ],
+                after,
+            ));
+        }
+    }
+    jobs
+}
+
+fn spawn(exe: &Path, j: &Job, logs: &Path) -> Result<Child, Failure> {
+    let log_path = logs.join(format!("{}.log", j.name.replace(' ', "-")));
+    let log = std::fs::File::create(&log_path)
+        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", log_path.display())))?;
+    let err = log.try_clone().map_err(|e| Failure::runtime(e.to_string()))?;
+    Command::new(exe)
+        .args(&j.args)
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(err)
+        .spawn()
+        .map_err(|e| Failure::runtime(format!("cannot start {}: {e}", j.name)))
+}
+
+pub fn run(a: Args) -> Result<(), Failure> {
+    let sizes = if a.quick { &QUICK } else { &FULL };
+    let models_dir = a.models.clone().unwrap_or_else(|| a.out.join("models"));
+    if let Some(m) = &a.models {
+        for (name, ..) in models() {
+            let f = m.join(format!("{name}.safetensors"));
+            gmipc_ipc::persist::load_info(&f).map_err(|e| Failure::input(format!("--models: {e}")))?;
+        }
+    }
+    let logs = a.out.join("logs");
+    for d in [&logs, &models_dir] {
+        std::fs::create_dir_all(d)
+            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", d.display())))?;
+    }
+    let exe =
+        std::env::current_exe().map_err(|e| Failure::runtime(format!("cannot find this program: {e}")))?;
+    let mut pending = plan(&a, sizes, &models_dir);
+    let total = pending.len();
+    let (mut done, mut running): (Vec<String>, Vec<(String, Child, Instant)>) = (Vec::new(), Vec::new());
+    let start = Instant::now();
+    println!("reproduce: {total} jobs, {} at a time; logs in {}", a.jobs.max(1), logs.display());
+    while !pending.is_empty() || !running.is_empty() {
+        while running.len() < a.jobs.max(1) {
+            let Some(i) = pending.iter().position(|j| j.after.iter().all(|d| done.contains(d))) else {
+                break;
+            };
+            let j = pending.remove(i);
+            let child = spawn(&exe, &j, &logs)?;
+            running.push((j.name, child, Instant::now()));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let mut k = 0;
+        while k < running.len() {
+            match running[k].1.try_wait() {
+                Ok(None) => k += 1,
+                Ok(Some(status)) => {
+                    let (name, _, began) = running.remove(k);
+                    if !status.success() {
+                        for (_, c, _) in &mut running {
+                            let _ = c.kill();
+                        }
+                        return Err(Failure::runtime(format!(
+                            "job {name:?} failed ({status}); see {}/{}.log",
+                            logs.display(),
+                            name.replace(' ', "-")
+                        )));
+                    }
+                    done.push(name.clone());
+                    println!(
+                        "[{:>2}/{total}] {name} ({:.0} s; {:.1} min so far)",
+                        done.len(),
+                        began.elapsed().as_secs_f64(),
+                        start.elapsed().as_secs_f64() / 60.0
+                    );
+                }
+                Err(e) => return Err(Failure::runtime(format!("lost job {}: {e}", running[k].0))),
+            }
+        }
+    }
+    let read = |name: &str, file: &str| -> Option<Value> {
+        let p = a.out.join("eval").join(name).join(file);
+        serde_json::from_slice(&std::fs::read(p).ok()?).ok()
+    };
+    let written = tables::write_all(&a.out, &read).map_err(Failure::runtime)?;
+    for p in written {
+        println!("wrote {}", p.display());
+    }
+    println!("reproduce finished in {:.1} min", start.elapsed().as_secs_f64() / 60.0);
+    Ok(())
+}
