@@ -67,7 +67,7 @@ pub struct TrainArgs {
     /// Weight of the NLL term (default 0.05).
     #[arg(long)]
     alpha: Option<f64>,
-    /// Weight of the empty-space penalty (default 0.1).
+    /// Weight of the empty-space penalty (default 0.3).
     #[arg(long)]
     beta: Option<f64>,
     /// Smoothing scale s of the soft membership (Mahalanobis units, default 0.5).

@@ -94,8 +94,8 @@ pub fn solved_confidence(
         return Ok(RHO_MIN);
     }
     let (mut a, mut b) = (tau_lo, tau_hi);
-    // 30 halvings of [0.02, 18.4] pin tau to 2e-8, far below the area's sampling error.
-    for _ in 0..30 {
+    // 20 halvings of [0.02, 18.4] pin tau to 2e-5, below the area's sampling error.
+    for _ in 0..20 {
         let m = 0.5 * (a + b);
         if area(m)? < target {
             a = m;

@@ -44,7 +44,12 @@ struct Seen {
 }
 
 fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
+    if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 }
+}
+
+/// The mean, or null when there is nothing to average (no successful trial).
+fn mean_or_null(v: &[f64]) -> Value {
+    if v.is_empty() { Value::Null } else { json!(mean(v)) }
 }
 
 fn std(v: &[f64]) -> f64 {
@@ -323,9 +328,9 @@ pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Value
         "trials": n,
         "success_rate": success as f64 / n.max(1) as f64,
         "success_rate_wilson95": wilson(success, n),
-        "steps_mean": mean(&steps),
-        "path_length_mean_m": mean(&length),
-        "efficiency_mean": mean(&efficiency),
+        "steps_mean": mean_or_null(&steps),
+        "path_length_mean_m": mean_or_null(&length),
+        "efficiency_mean": mean_or_null(&efficiency),
         "ctrl_ms_mean": mean(&ctrl),
         "collisions": collisions,
         "collision_rate_wilson95": wilson(collisions, n),

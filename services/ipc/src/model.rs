@@ -34,6 +34,9 @@ const CHANNELS: [usize; 4] = [8, 16, 32, 32];
 const STATE_HIDDEN: usize = 32;
 /// Largest offset of a mean from its soft-argmax (m).
 const MEAN_OFFSET: f64 = 0.5;
+/// Largest trace of a component's covariance (m^2): 1.2 m standard deviation per axis, a 95 %
+/// semi-axis of about 2.9 m, enough for the largest sofa wing.
+const MAX_TRACE: f64 = 2.0 * 1.2 * 1.2;
 /// Added to the attention logits of empty cells: e^-50 of the attention's mass.
 const OFF_MAP_LOGIT: f64 = 50.0;
 
@@ -134,7 +137,11 @@ impl GmIpc {
         let xx = l11.clone().powi_scalar(2) + RIDGE + m(0);
         let xy = l11 * l21.clone() + m(1);
         let yy = l21.powi_scalar(2) + l22.powi_scalar(2) + RIDGE + m(2);
-        let covs = Tensor::cat(vec![xx, xy, yy], 2);
+        // Every Sigma is scaled down to trace <= MAX_TRACE: no component can grow over the arena
+        // to buy inclusion (the local minimum training otherwise fell into).
+        let trace = xx.clone() + yy.clone();
+        let shrink = trace.clamp_min(MAX_TRACE).recip().mul_scalar(MAX_TRACE);
+        let covs = Tensor::cat(vec![xx, xy, yy], 2) * shrink;
         let weights = sigmoid(self.weight_head.forward(f)).clamp(1e-6, 1.0);
         MixtureTensors { means, covs, weights }
     }

@@ -48,9 +48,9 @@ impl Default for TrainOptions {
             learning_rate: 1e-3,
             patience: 3,
             alpha: 0.05,
-            // Chosen by closed-loop inclusion on mixed (docs/RESULTS.md): beta 1 and s 1 gave
-            // sets that missed more of the footprint.
-            beta: 0.1,
+            // Chosen by closed-loop inclusion and area on mixed (docs/RESULTS.md): beta 1 needed
+            // a larger calibration scale, beta 0.1 grew ellipses over the arena.
+            beta: 0.3,
             smoothing: 0.5,
             focal_gamma: 2.0,
             rho: 0.95,

@@ -1,0 +1,75 @@
+//! `gmipc reproduce --quick` runs the paper's whole chain (data, the twelve models, every
+//! evaluation, Tables I-IV, figures) on a few trials, and a failing job stops it with a clear
+//! message naming its log.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn gmipc() -> PathBuf {
+    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("gmipc");
+    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
+    path
+}
+
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gmipc-reproduce-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn the_quick_reproduction_writes_every_table_and_figure() {
+    let out = scratch("quick");
+    let o = Command::new(gmipc())
+        .args(["reproduce", "--quick", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    for m in
+        ["gm-ipc-chair", "ellip-1-mixed", "ellip-2-multi-sofa", "gm-ipc-sofa-no-nll", "gm-ipc-sofa-no-empty"]
+    {
+        assert!(out.join("models").join(format!("{m}.safetensors")).is_file(), "model {m}");
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("eval").join(m).join("validity.json")).unwrap())
+                .unwrap();
+        let incl = v["inclusion_all"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&incl), "{m}: {v}");
+        assert!(
+            v["lemma1"]["bound"].as_f64().unwrap()
+                >= v["lemma1"]["empirical_clipped_inclusion_loss"].as_f64().unwrap()
+        );
+    }
+    let nav: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("eval/gm-ipc-mixed/nav.json")).unwrap()).unwrap();
+    assert_eq!(nav["trials"], 1);
+    for t in ["table1_validity", "table2_ablation", "table3_nav", "table4_confidence"] {
+        let md = std::fs::read_to_string(out.join("tables").join(format!("{t}.md"))).unwrap();
+        let csv = std::fs::read_to_string(out.join("tables").join(format!("{t}.csv"))).unwrap();
+        assert!(md.lines().count() >= 5 && csv.lines().count() >= 4, "{t}:\n{md}");
+        // Every row has our figures, not only the paper's.
+        assert!(csv.lines().skip(1).all(|l| l.split(',').nth(2).is_some_and(|c| c != "-")), "{t}:\n{csv}");
+    }
+    for f in ["inclusion_all", "compactness_final_mean", "solved_confidence_mean", "success_rate"] {
+        let png = std::fs::read(out.join("figures").join(format!("{f}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+    assert!(stdout.contains("reproduce finished"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn missing_models_are_named_before_any_job_starts() {
+    let out = scratch("nomodels");
+    let empty = out.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = Command::new(gmipc())
+        .args(["reproduce", "--models", empty.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--models") && err.contains("gm-ipc-chair"), "{err}");
+    assert!(!out.join("logs").exists(), "nothing started");
+    let _ = std::fs::remove_dir_all(&out);
+}
