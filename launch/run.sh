@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: installs what gmipc needs, builds it, and runs one trial of
 # the mixed scenario as four processes (sim, perception, ipc, planner) on iceoryx2, with the
-# project's default mixture provider; prints the summary and the latency table.
+# shipped GM-IPC network (models/gm-ipc-mixed) on an evaluation scene; prints the summary and
+# the latency table.
 # Extra arguments go to `gmipc run` (e.g. --seed 7, --realtime, --ipc oracle).
 set -euo pipefail
 source "$(dirname "$0")/setup.sh"
@@ -11,7 +12,7 @@ ensure_software_vulkan
 ensure_runtime_dir
 cargo build --release --locked --workspace --bins
 out="${GMIPC_OUT:-out/run-mixed}"
-target/release/gmipc run --scenario mixed --seed 1 --ipc em --out "$out" "$@"
+target/release/gmipc run --scenario mixed --seed 9000001 --ipc models/gm-ipc-mixed.safetensors --out "$out" "$@"
 echo
 echo "summary.json:"
 cat "$out/summary.json"

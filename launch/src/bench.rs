@@ -20,6 +20,15 @@ pub enum Bench {
     /// Perception: time per frame from camera cloud to occupancy map (clustering, boxes, error
     /// model, rasterization on the compute adapter in use), on simulator frames.
     Perception(PerceptionArgs),
+    /// Compute kernels: Monte Carlo union area (4M samples, 7 ellipses) and rasterization on
+    /// the adapter in use against the CPU reference on one thread and on all cores.
+    Kernels(crate::bench_kernels::KernelArgs),
+    /// Transport: one hop between two processes over iceoryx2 (write in place, event wake-up,
+    /// read in place) and over a Unix domain socket, for 1 KiB, 300 KiB and 4 MiB payloads.
+    Transport(crate::bench_transport::TransportArgs),
+    /// The receiving end of `bench transport` (started by it).
+    #[command(hide = true)]
+    TransportPeer(crate::bench_transport::PeerArgs),
     /// Training step throughput (forward + backward + Adam, batch 16, 128 x 128 maps) and
     /// single-map inference time of the GM-IPC network on burn-flex.
     Train(TrainBenchArgs),
@@ -93,6 +102,9 @@ pub fn run(bench: Bench) -> Result<(), Failure> {
         Bench::Planner(a) => planner(a),
         Bench::Perception(a) => perception(a),
         Bench::Train(a) => train_bench(a),
+        Bench::Kernels(a) => crate::bench_kernels::kernels(a),
+        Bench::Transport(a) => crate::bench_transport::transport(a),
+        Bench::TransportPeer(a) => crate::bench_transport::peer(a),
     }
 }
 

@@ -1,6 +1,8 @@
 //! `gmipc`: the command-line front of the project. Each subcommand lives in a module of its own.
 
 mod bench;
+mod bench_kernels;
+mod bench_transport;
 mod eval_cmd;
 mod info;
 mod learn;

@@ -143,6 +143,21 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
             ));
         }
     }
+    // Figs. 3-5: one evaluation scene per multi-object scenario, GM-IPC against the baselines,
+    // as the four processes run it (trajectory.png: footprints, perceived cells, ellipses, path).
+    for s in ["multi-sofa", "mixed"] {
+        for m in ["gm-ipc", "ellip-1", "ellip-2"] {
+            let name = format!("{m}-{s}");
+            let file = format!("{md}/{name}.safetensors");
+            let dir = format!("{out}/figures/run-{name}");
+            let after = if a.models.is_none() { vec![format!("train {name}")] } else { vec![] };
+            jobs.push(job(
+                format!("figure {name}"),
+                &["run", "--scenario", s, "--seed", &seed, "--ipc", &file, "--out", &dir],
+                after,
+            ));
+        }
+    }
     jobs
 }
 

@@ -4,6 +4,7 @@
 //! Every message is `#[repr(C)]`, `bytemuck::Pod` and iceoryx2 `ZeroCopySend`, so a stage reads
 //! it in place in shared memory. Receivers call [`Validate::validate`] before trusting a message.
 
+pub mod bench;
 pub mod config;
 pub mod limits;
 pub mod messages;

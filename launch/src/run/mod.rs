@@ -19,6 +19,8 @@ use crate::Failure;
 use children::{Stage, stop_all};
 
 #[derive(clap::Args)]
+// A later --seed or --ipc replaces an earlier one, so launch/run.sh's defaults can be overridden.
+#[command(args_override_self = true)]
 pub struct Args {
     #[command(flatten)]
     which: crate::scene_cmd::SceneArgs,
@@ -78,6 +80,19 @@ pub fn run(args: Args) -> Result<(), Failure> {
             let kind: gmipc_ipc::ProviderKind =
                 file.parse().map_err(|e| Failure::input(format!("--ipc: {e}")))?;
             gmipc_ipc::Provider::new(kind, &config).map_err(|e| Failure::input(format!("--ipc: {e}")))?;
+            // The Ellip baselines (one or two components) drive with fixed gamma, as in the paper
+            // and in `gmipc eval`, unless a config file says how.
+            let k = gmipc_ipc::persist::load_info(std::path::Path::new(file))
+                .map(|i| i.architecture.components)
+                .ok();
+            if args.config.is_none() && k.is_some_and(|k| k <= 2) {
+                config.planner.gamma_mode = shared_types::config::GammaMode::Fixed;
+                eprintln!(
+                    "--ipc {file}: {} component(s), planner gamma fixed at {}",
+                    k.unwrap_or(0),
+                    config.planner.gamma_fixed
+                );
+            }
             std::fs::canonicalize(file).map(|p| p.display().to_string()).unwrap_or_else(|_| file.to_owned())
         }
     };

@@ -89,6 +89,23 @@ impl<H: Header, T: Item> SlicePublisher<H, T> {
         self.finish(sample.write_from_fn(item))
     }
 
+    /// `send_from_fn`, with `stamp` seeing the header once the items are written, just before
+    /// the send (for timestamps that must exclude the producer's own write).
+    pub fn send_from_fn_stamped(
+        &self,
+        len: usize,
+        header: impl FnOnce(&mut H),
+        item: impl FnMut(usize) -> T,
+        stamp: impl FnOnce(&mut H),
+    ) -> Result<(), BusError> {
+        self.check_len(len)?;
+        let mut sample = self.port.loan_slice_uninit(len).map_err(|e| BusError::transfer(&self.topic, e))?;
+        header(sample.user_header_mut());
+        let mut sample = sample.write_from_fn(item);
+        stamp(sample.user_header_mut());
+        self.finish(sample)
+    }
+
     /// Sends a copy of `items`.
     pub fn send_from_slice(&self, header: impl FnOnce(&mut H), items: &[T]) -> Result<(), BusError> {
         self.check_len(items.len())?;

@@ -1,0 +1,311 @@
+//! `gmipc bench transport`: one hop between two processes for payloads of 1 KiB, 300 KiB (one
+//! 160 x 120 cloud) and 4 MiB. iceoryx2: the producer writes straight into the loaned sample,
+//! the receiver is woken by the paired event (no busy polling) and reads the payload in place.
+//! Baseline: the same exchange over a Unix domain socket, which copies the bytes into the
+//! kernel and out again. Write, hop (transport) and read are timed separately on
+//! CLOCK_MONOTONIC, shared by both processes.
+
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use gmipc_bus::{Bus, Publisher, SlicePublisher, SliceSubscriber, Subscriber};
+use gmipc_eval::write::write_json;
+use serde_json::json;
+use shared_types::bench::{BENCH_MAX_WORDS, BenchPing, BenchPong, bench_word};
+use shared_types::monotonic_ns;
+
+use crate::Failure;
+use crate::bench::percentiles;
+
+const WAIT: Duration = Duration::from_secs(10);
+/// Payload sizes in u64 words: 1 KiB, 300 KiB (19,200 16-byte points), 4 MiB.
+const SIZES: [usize; 3] = [128, 38_400, BENCH_MAX_WORDS];
+
+#[derive(clap::Args)]
+pub struct TransportArgs {
+    /// Messages timed per size and transport (after 10 warm-up messages).
+    #[arg(long, default_value_t = 300)]
+    messages: usize,
+    /// 30 messages per size: a check that it works, not a measurement.
+    #[arg(long)]
+    quick: bool,
+    /// Write transport.json and transport.png into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// The receiving end, run as a child process.
+#[derive(clap::Args)]
+pub struct PeerArgs {
+    #[arg(long)]
+    run_id: String,
+    /// `ipc` or a Unix socket path.
+    #[arg(long)]
+    via: String,
+    #[arg(long)]
+    count: usize,
+}
+
+fn err(e: impl std::fmt::Display) -> Failure {
+    Failure::runtime(e.to_string())
+}
+
+fn sum(words: &[u64]) -> u64 {
+    words.iter().fold(0u64, |a, &w| a.wrapping_add(w))
+}
+
+pub fn peer(a: PeerArgs) -> Result<(), Failure> {
+    if a.via == "ipc" {
+        let bus = Bus::open(&a.run_id, "bench-peer").map_err(err)?;
+        let mut pings = SliceSubscriber::<BenchPing, u64>::new(&bus, "bench/ping", BenchPing::validate_ping)
+            .map_err(err)?;
+        let pongs = Publisher::<BenchPong>::new(&bus, "bench/pong").map_err(err)?;
+        println!("ready");
+        std::io::stdout().flush().map_err(err)?;
+        for _ in 0..a.count {
+            let ping = pings.recv(WAIT).map_err(err)?;
+            let received_ns = monotonic_ns();
+            let checksum = sum(ping.items());
+            let read_ns = monotonic_ns();
+            let seq = ping.header().seq;
+            drop(ping);
+            pongs.send(&BenchPong { seq, received_ns, read_ns, checksum }).map_err(err)?;
+        }
+        return Ok(());
+    }
+    let mut s = UnixStream::connect(&a.via).map_err(|e| err(format!("connect {}: {e}", a.via)))?;
+    let mut buf = vec![0u64; BENCH_MAX_WORDS];
+    for _ in 0..a.count {
+        let mut head = [0u8; 32];
+        s.read_exact(&mut head).map_err(err)?;
+        let h: BenchPing = bytemuck::pod_read_unaligned(&head);
+        let words = (h.words as usize).min(BENCH_MAX_WORDS);
+        s.read_exact(bytemuck::cast_slice_mut(&mut buf[..words])).map_err(err)?;
+        let received_ns = monotonic_ns();
+        let checksum = sum(&buf[..words]);
+        let read_ns = monotonic_ns();
+        s.write_all(bytemuck::bytes_of(&BenchPong { seq: h.seq, received_ns, read_ns, checksum }))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+fn spawn_peer(run_id: &str, via: &str, count: usize) -> Result<Child, Failure> {
+    let exe = std::env::current_exe().map_err(err)?;
+    Command::new(exe)
+        .args(["bench", "transport-peer", "--run-id", run_id, "--via", via, "--count", &count.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .map_err(|e| err(format!("cannot start the benchmark peer: {e}")))
+}
+
+/// Per message: (write, hop, read) in microseconds.
+type Times = Vec<[f64; 3]>;
+
+fn check(pong: &BenchPong, seq: u64, words: usize) -> Result<(), Failure> {
+    let expected = (0..words).fold(0u64, |a, k| a.wrapping_add(bench_word(seq, k)));
+    if pong.seq != seq || pong.checksum != expected {
+        return Err(err(format!(
+            "reply {} (checksum {:x}) for message {seq} ({expected:x})",
+            pong.seq, pong.checksum
+        )));
+    }
+    Ok(())
+}
+
+fn over_ipc(words: usize, count: usize) -> Result<Times, Failure> {
+    let run_id = format!("bench-{}-{words}", std::process::id());
+    let bus = Bus::open(&run_id, "bench").map_err(err)?;
+    let pings = SlicePublisher::<BenchPing, u64>::new(&bus, "bench/ping", words).map_err(err)?;
+    let mut pongs = Subscriber::<BenchPong>::new(&bus, "bench/pong").map_err(err)?;
+    let mut child = spawn_peer(&run_id, "ipc", count)?;
+    let mut line = String::new();
+    let mut out = std::io::BufReader::new(child.stdout.take().expect("piped"));
+    std::io::BufRead::read_line(&mut out, &mut line).map_err(err)?;
+    if line.trim() != "ready" {
+        let _ = child.kill();
+        return Err(err(format!("benchmark peer did not start ({line:?})")));
+    }
+    let mut times = Vec::with_capacity(count);
+    for seq in 0..count as u64 {
+        let t0 = monotonic_ns();
+        let mut written = 0;
+        pings
+            .send_from_fn_stamped(
+                words,
+                |h| *h = BenchPing { seq, words: words as u64, ..Default::default() },
+                |k| bench_word(seq, k),
+                |h| {
+                    written = monotonic_ns();
+                    h.written_ns = written;
+                },
+            )
+            .map_err(err)?;
+        let pong = *pongs.recv(WAIT).map_err(err)?;
+        check(&pong, seq, words)?;
+        times.push([
+            (written - t0) as f64 / 1e3,
+            pong.received_ns.saturating_sub(written) as f64 / 1e3,
+            (pong.read_ns - pong.received_ns) as f64 / 1e3,
+        ]);
+    }
+    child.wait().map_err(err)?;
+    Ok(times)
+}
+
+fn over_socket(words: usize, count: usize) -> Result<Times, Failure> {
+    let path = std::env::temp_dir().join(format!("gmipc-bench-{}-{words}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let listener = UnixListener::bind(&path).map_err(|e| err(format!("bind {}: {e}", path.display())))?;
+    let mut child = spawn_peer("uds", &path.display().to_string(), count)?;
+    let (mut s, _) = listener.accept().map_err(err)?;
+    let mut buf = vec![0u64; words];
+    let mut times = Vec::with_capacity(count);
+    for seq in 0..count as u64 {
+        let t0 = monotonic_ns();
+        for (k, w) in buf.iter_mut().enumerate() {
+            *w = bench_word(seq, k);
+        }
+        let written = monotonic_ns();
+        let head = BenchPing { seq, written_ns: written, words: words as u64, _reserved: 0 };
+        s.write_all(bytemuck::bytes_of(&head)).map_err(err)?;
+        s.write_all(bytemuck::cast_slice(&buf)).map_err(err)?;
+        let mut back = [0u8; 32];
+        s.read_exact(&mut back).map_err(err)?;
+        let pong: BenchPong = bytemuck::pod_read_unaligned(&back);
+        check(&pong, seq, words)?;
+        times.push([
+            (written - t0) as f64 / 1e3,
+            pong.received_ns.saturating_sub(written) as f64 / 1e3,
+            (pong.read_ns - pong.received_ns) as f64 / 1e3,
+        ]);
+    }
+    child.wait().map_err(err)?;
+    let _ = std::fs::remove_file(&path);
+    Ok(times)
+}
+
+/// p50 and p99 of column `c` (or of hop + read for c = 3).
+fn stats(t: &Times, c: usize) -> [f64; 2] {
+    let mut v: Vec<f64> = t.iter().map(|r| if c == 3 { r[1] + r[2] } else { r[c] }).collect();
+    let [p50, _, p99, _] = percentiles(&mut v);
+    [p50, p99]
+}
+
+pub fn transport(a: TransportArgs) -> Result<(), Failure> {
+    let timed = if a.quick { 30 } else { a.messages.max(1) };
+    let warm = 10;
+    println!(
+        "one hop between two processes; {timed} messages per row (after {warm} warm-up); microseconds, p50 / p99"
+    );
+    println!(
+        "{:<10} {:<10} {:>18} {:>18} {:>18} {:>18}",
+        "payload", "transport", "write", "hop", "read", "hop + read"
+    );
+    let mut rows = Vec::new();
+    for words in SIZES {
+        for via in ["iceoryx2", "uds"] {
+            let all = if via == "iceoryx2" {
+                over_ipc(words, timed + warm)?
+            } else {
+                over_socket(words, timed + warm)?
+            };
+            let t: Times = all[warm..].to_vec();
+            let s: Vec<[f64; 2]> = (0..4).map(|c| stats(&t, c)).collect();
+            let kib = words * 8 / 1024;
+            println!(
+                "{:<10} {:<10} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1}",
+                format!("{kib} KiB"),
+                via,
+                s[0][0],
+                s[0][1],
+                s[1][0],
+                s[1][1],
+                s[2][0],
+                s[2][1],
+                s[3][0],
+                s[3][1]
+            );
+            rows.push(json!({ "bytes": words * 8, "transport": via, "messages": timed,
+                "write_us": s[0], "hop_us": s[1], "read_us": s[2], "hop_plus_read_us": s[3] }));
+        }
+    }
+    let get = |bytes: usize, via: &str, key: &str| {
+        rows.iter()
+            .find(|r| r["bytes"] == bytes && r["transport"] == via)
+            .and_then(|r| r[key][0].as_f64())
+            .unwrap_or(f64::NAN)
+    };
+    let (small, big) = (SIZES[0] * 8, SIZES[2] * 8);
+    let flat = get(big, "iceoryx2", "hop_us") / get(small, "iceoryx2", "hop_us");
+    let speedup = get(big, "uds", "hop_plus_read_us") / get(big, "iceoryx2", "hop_plus_read_us");
+    println!("iceoryx2 hop at 4 MiB / at 1 KiB: {flat:.2}x (target <= 1.5x)");
+    println!("4 MiB hop + read, socket / iceoryx2: {speedup:.1}x (target >= 3x)");
+    if let Some(dir) = a.out {
+        std::fs::create_dir_all(&dir).map_err(|e| err(format!("cannot create {}: {e}", dir.display())))?;
+        let doc = json!({ "bench": "transport", "rows": rows, "hop_4mib_over_1kib": flat,
+            "hop_plus_read_4mib_socket_over_iceoryx2": speedup, "units": "microseconds [p50, p99]" });
+        let path = dir.join("transport.json");
+        write_json(&path, &doc).map_err(|e| err(format!("cannot write {}: {e}", path.display())))?;
+        let png = dir.join("transport.png");
+        plot(&rows).save(&png).map_err(err)?;
+        println!("wrote {} and {}", path.display(), png.display());
+    }
+    Ok(())
+}
+
+/// Hop + read p50 against payload size, log-log, one line per transport.
+fn plot(rows: &[serde_json::Value]) -> gmipc_eval::Canvas {
+    let mut c = gmipc_eval::Canvas::new(640, 0.0, 1.0);
+    c.text(10, 8, "HOP + READ P50 (US) VS PAYLOAD, LOG-LOG", [0, 0, 0], 2);
+    let (x0, x1, y0, y1) = (60.0, 600.0, 580.0, 60.0);
+    let pts: Vec<(&str, f64, f64)> = rows
+        .iter()
+        .filter_map(|r| {
+            Some((r["transport"].as_str()?, r["bytes"].as_f64()?, r["hop_plus_read_us"][0].as_f64()?))
+        })
+        .collect();
+    let (lx0, lx1) = ((1024f64).log10(), ((4 << 20) as f64).log10());
+    let ly1 = pts.iter().map(|p| p.2.max(1.0).log10()).fold(1.0, f64::max).ceil();
+    let to = |b: f64, us: f64| {
+        [x0 + (b.log10() - lx0) / (lx1 - lx0) * (x1 - x0), y0 - us.max(1.0).log10() / ly1 * (y0 - y1)]
+    };
+    for (via, colour, label_y) in [("iceoryx2", [120, 60, 170], 40), ("uds", [230, 140, 30], 54)] {
+        let line: Vec<[f64; 2]> = pts.iter().filter(|p| p.0 == via).map(|p| to(p.1, p.2)).collect();
+        for w in line.windows(2) {
+            draw(&mut c, w[0], w[1], colour);
+        }
+        for p in &line {
+            for dx in -3..=3 {
+                for dy in -3..=3 {
+                    c.set(p[0] as i64 + dx, p[1] as i64 + dy, colour);
+                }
+            }
+        }
+        c.text(420, label_y, &via.to_uppercase(), colour, 1);
+    }
+    for (b, name) in [(1024.0, "1 KIB"), (300.0 * 1024.0, "300 KIB"), ((4 << 20) as f64, "4 MIB")] {
+        let p = to(b, 1.0);
+        c.text(p[0] as i64 - 20, y0 as i64 + 12, name, [0, 0, 0], 1);
+    }
+    for e in 0..=ly1 as i64 {
+        let p = to(1024.0, 10f64.powi(e as i32));
+        c.text(10, p[1] as i64 - 3, &format!("1E{e}"), [0, 0, 0], 1);
+    }
+    c
+}
+
+fn draw(c: &mut gmipc_eval::Canvas, a: [f64; 2], b: [f64; 2], colour: [u8; 3]) {
+    let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()) as usize).max(1);
+    for i in 0..=n {
+        let t = i as f64 / n as f64;
+        let (x, y) = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]));
+        c.set(x as i64, y as i64, colour);
+        c.set(x as i64, y as i64 + 1, colour);
+    }
+}
