@@ -26,6 +26,9 @@ pub enum Bench {
     /// Transport: one hop between two processes over iceoryx2 (write in place, event wake-up,
     /// read in place) and over a Unix domain socket, for 1 KiB, 300 KiB and 4 MiB payloads.
     Transport(crate::bench_transport::TransportArgs),
+    /// Pipeline: the four-process lockstep run with the learned model, per stage, per hop and
+    /// end to end, over several runs.
+    Pipeline(crate::bench_pipeline::PipelineArgs),
     /// The receiving end of `bench transport` (started by it).
     #[command(hide = true)]
     TransportPeer(crate::bench_transport::PeerArgs),
@@ -104,6 +107,7 @@ pub fn run(bench: Bench) -> Result<(), Failure> {
         Bench::Train(a) => train_bench(a),
         Bench::Kernels(a) => crate::bench_kernels::kernels(a),
         Bench::Transport(a) => crate::bench_transport::transport(a),
+        Bench::Pipeline(a) => crate::bench_pipeline::pipeline(a),
         Bench::TransportPeer(a) => crate::bench_transport::peer(a),
     }
 }

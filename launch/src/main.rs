@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_kernels;
+mod bench_pipeline;
 mod bench_transport;
 mod eval_cmd;
 mod info;

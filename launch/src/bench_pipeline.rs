@@ -1,0 +1,101 @@
+//! `gmipc bench pipeline`: the four-process lockstep run of `gmipc run` with the learned model,
+//! several times; per-stage compute, per-hop transport and end to end per control step
+//! (p50/p90/p99/max, the median over runs of each), and the payload copies on the hot path.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use gmipc_eval::write::write_json;
+use serde_json::{Value, json};
+
+use crate::Failure;
+
+#[derive(clap::Args)]
+pub struct PipelineArgs {
+    /// The mixture provider the ipc stage serves.
+    #[arg(long, default_value = "models/gm-ipc-mixed.safetensors")]
+    model: String,
+    #[arg(long, default_value_t = 3)]
+    runs: usize,
+    /// One short run: a check that it works, not a measurement.
+    #[arg(long)]
+    quick: bool,
+    /// Directory for the runs and pipeline.json.
+    #[arg(long, value_name = "DIR", default_value = "out/bench-pipeline")]
+    out: PathBuf,
+}
+
+/// Copies of payload bytes per control step beyond each producer's own write, by design (see
+/// each stage's binary): the sim ray-casts into a Vec and copies it into the loaned cloud once;
+/// perception rasterizes straight into the loaned map; the ipc and planner stages write their
+/// fixed-size messages in place; every receiver reads in place.
+const COPIES: [(&str, u32); 4] =
+    [("point cloud (sim)", 1), ("occupancy (perception)", 0), ("mixture (ipc)", 0), ("command (planner)", 0)];
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+}
+
+pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
+    let runs = if a.quick { 1 } else { a.runs.max(1) };
+    let exe = std::env::current_exe().map_err(|e| Failure::runtime(e.to_string()))?;
+    let mut summaries = Vec::new();
+    for r in 0..runs {
+        let dir = a.out.join(format!("run-{r}"));
+        let mut cmd = Command::new(&exe);
+        cmd.args(["run", "--scenario", "mixed", "--seed", "9000001", "--ipc", &a.model, "--out"]).arg(&dir);
+        if a.quick {
+            cmd.args(["--steps", "40"]);
+        }
+        let o = cmd.output().map_err(|e| Failure::runtime(format!("cannot start gmipc run: {e}")))?;
+        if !o.status.success() {
+            return Err(Failure::runtime(format!(
+                "gmipc run failed: {}",
+                String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+            )));
+        }
+        let s: Value = serde_json::from_slice(
+            &std::fs::read(dir.join("summary.json")).map_err(|e| Failure::runtime(e.to_string()))?,
+        )
+        .map_err(|e| Failure::runtime(e.to_string()))?;
+        eprintln!("run {}/{runs}: {} steps, {}", r + 1, s["steps"], s["status"]);
+        summaries.push(s);
+    }
+    let rows: Vec<(String, String)> = ["end_to_end", "sim", "perception", "ipc", "planner"]
+        .iter()
+        .map(|k| ("latency_ms".to_owned(), k.to_string()))
+        .chain(
+            summaries[0]["hop_latency_ms"]
+                .as_object()
+                .into_iter()
+                .flatten()
+                .map(|(k, _)| ("hop_latency_ms".to_owned(), k.clone())),
+        )
+        .collect();
+    println!(
+        "{} lockstep runs of mixed seed 9000001 with {}; ms per control step, median over runs",
+        runs, a.model
+    );
+    println!("{:<34} {:>8} {:>8} {:>8} {:>8}", "", "p50", "p90", "p99", "max");
+    let mut table = serde_json::Map::new();
+    for (group, key) in &rows {
+        let q: Vec<f64> = ["p50", "p90", "p99", "max"]
+            .iter()
+            .map(|p| median(summaries.iter().filter_map(|s| s[group][key][p].as_f64()).collect()))
+            .collect();
+        println!("{:<34} {:>8.3} {:>8.3} {:>8.3} {:>8.3}", key, q[0], q[1], q[2], q[3]);
+        table.insert(key.clone(), json!({ "p50": q[0], "p90": q[1], "p99": q[2], "max": q[3] }));
+    }
+    println!("payload copies per step beyond the producer's write:");
+    for (what, n) in COPIES {
+        println!("  {what:<26} {n}");
+    }
+    let doc = json!({ "bench": "pipeline", "model": a.model, "runs": runs, "ms": table,
+        "copies_per_step": COPIES.iter().map(|(w, n)| json!({ "payload": w, "copies": n })).collect::<Vec<_>>(),
+        "adapter": summaries[0]["compute_adapter"] });
+    let path = a.out.join("pipeline.json");
+    write_json(&path, &doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
