@@ -408,9 +408,16 @@ impl Planner {
     }
 
     fn linearise(&mut self, x0: [f64; 2], guess: &[[f64; 2]], ellipses: &[Ellipse], gamma: f64) {
-        let keep = 1.0 - gamma;
         for k in 0..self.n {
             for i in 0..self.m {
+                // A set the robot is already inside (possible only where it is too large: the
+                // robot has not collided) can be left but not entered deeper: h(x_{k+1}) >=
+                // h(x_k). The decay (1 - gamma) h would demand an escape faster than the robot
+                // can drive, and braking there forever helps no one.
+                let keep = match ellipses.get(i) {
+                    Some(e) if e.h(x0) < 0.0 => 1.0,
+                    _ => 1.0 - gamma,
+                };
                 let slot = k * self.m + i;
                 let row = self.rows[slot];
                 let r = self.barrier_row0 + slot;

@@ -73,20 +73,31 @@ fn started_inside_an_ellipse_it_leaves_it() {
 }
 
 #[test]
-fn an_impossible_case_brakes_and_is_counted() {
+fn inside_a_set_the_robot_drives_but_never_deeper() {
+    // At the centre of a 2 m circle the decay condition would demand h to rise from -1 by 0.25
+    // in one 4 cm step; inside a set the planner only forbids going deeper, so the robot drives.
+    let e = circle([0.0, 0.0], 2.0);
+    let run = drive([0.0, 0.0], [4.0, 0.0], &[e], 80, 0.25);
+    for w in run.path.windows(2) {
+        assert!(e.h(w[1]) >= e.h(w[0]) - H_TOL, "went deeper: {:?} -> {:?}", w[0], w[1]);
+    }
+    let end = run.path.last().unwrap();
+    assert!(e.h(*end) >= 0.0, "still inside after 80 steps at {end:?}");
+}
+
+#[test]
+fn bad_input_brakes_and_is_counted() {
     let config = Config::default();
     let mut planner = Planner::new(&config);
-    // At the centre of a 2 m circle the barrier demands h to rise from -1 by 0.25 in one
-    // 4 cm step: no input can do it.
-    let e = circle([0.0, 0.0], 2.0);
+    let e = circle([0.0, 0.0], 1.0);
     for n in 1..=3 {
-        let plan = planner.plan_with([0.0, 0.0], [4.0, 0.0], &[e], 0.25);
+        let plan = planner.plan_with([f64::NAN, 0.0], [4.0, 0.0], &[e], 0.25);
         assert_eq!(plan.status, PlanStatus::Fallback);
         assert_eq!(plan.velocity, [0.0, 0.0]);
-        assert!(plan.reason.as_deref().unwrap().contains("slack"), "{:?}", plan.reason);
+        assert!(plan.reason.as_deref().unwrap().contains("non-finite"), "{:?}", plan.reason);
         assert_eq!(planner.fallbacks(), n);
     }
-    // The planner recovers as soon as the problem is feasible again.
+    // The planner recovers as soon as the input is good again.
     let plan = planner.plan_with([3.0, 0.0], [4.0, 0.0], &[e], 0.25);
     assert_ne!(plan.status, PlanStatus::Fallback);
     assert_eq!(planner.fallbacks(), 3);
