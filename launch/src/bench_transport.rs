@@ -118,6 +118,15 @@ fn check(pong: &BenchPong, seq: u64, words: usize) -> Result<(), Failure> {
     Ok(())
 }
 
+/// (write, hop, read) of one message, microseconds.
+fn split(t0: u64, written: u64, pong: &BenchPong) -> [f64; 3] {
+    [
+        (written - t0) as f64 / 1e3,
+        pong.received_ns.saturating_sub(written) as f64 / 1e3,
+        (pong.read_ns - pong.received_ns) as f64 / 1e3,
+    ]
+}
+
 fn over_ipc(words: usize, count: usize) -> Result<Times, Failure> {
     let run_id = format!("bench-{}-{words}", std::process::id());
     let bus = Bus::open(&run_id, "bench").map_err(err)?;
@@ -148,11 +157,7 @@ fn over_ipc(words: usize, count: usize) -> Result<Times, Failure> {
             .map_err(err)?;
         let pong = *pongs.recv(WAIT).map_err(err)?;
         check(&pong, seq, words)?;
-        times.push([
-            (written - t0) as f64 / 1e3,
-            pong.received_ns.saturating_sub(written) as f64 / 1e3,
-            (pong.read_ns - pong.received_ns) as f64 / 1e3,
-        ]);
+        times.push(split(t0, written, &pong));
     }
     child.wait().map_err(err)?;
     Ok(times)
@@ -179,11 +184,7 @@ fn over_socket(words: usize, count: usize) -> Result<Times, Failure> {
         s.read_exact(&mut back).map_err(err)?;
         let pong: BenchPong = bytemuck::pod_read_unaligned(&back);
         check(&pong, seq, words)?;
-        times.push([
-            (written - t0) as f64 / 1e3,
-            pong.received_ns.saturating_sub(written) as f64 / 1e3,
-            (pong.read_ns - pong.received_ns) as f64 / 1e3,
-        ]);
+        times.push(split(t0, written, &pong));
     }
     child.wait().map_err(err)?;
     let _ = std::fs::remove_file(&path);

@@ -19,7 +19,10 @@ pub const VALID_INCLUSION: f64 = 0.95;
 /// Table IV's target area: this factor times the visible footprint area.
 pub const CONFIDENCE_AREA_FACTOR: f64 = 1.5;
 /// Table IV aggregates over steps: every this many steps with V_t are solved.
-pub const CONFIDENCE_STRIDE: usize = 10;
+pub const CONFIDENCE_STRIDE: usize = 20;
+/// Samples per area in the bisection: the box holds the ellipses at rho = 0.9999, so the union
+/// covers a tenth of it or more and the relative standard error stays near 0.5 %.
+pub const CONFIDENCE_SAMPLES: u32 = 1 << 18;
 /// Lemma 1 is reported at this delta.
 pub const LEMMA1_DELTA: f64 = 0.05;
 
@@ -222,7 +225,7 @@ impl ConfidenceAcc {
         for s in seen.iter().step_by(CONFIDENCE_STRIDE) {
             let target = CONFIDENCE_AREA_FACTOR * s.footprint_area;
             self.solved.push(
-                solved_confidence(compute, &s.components, target, SAMPLES / 4)
+                solved_confidence(compute, &s.components, target, CONFIDENCE_SAMPLES)
                     .map_err(|e| format!("union area: {e}"))?,
             );
         }
