@@ -10,8 +10,9 @@ use rand::SeedableRng;
 
 const GRID: usize = 32;
 
-/// A few synthetic samples: a square obstacle whose cells are set in the map and whose V_t is
-/// a lattice over it; free cells everywhere else.
+/// A few synthetic samples: an obstacle of which the map shows only the front strip (as a
+/// camera sees it) while V_t covers the whole footprint, 1.2 m further back; free cells
+/// everywhere else. The untrained network covers what it sees, not the hidden part.
 fn split(n: usize, shift: f32) -> Split {
     let mut s = Split::new(GRID, GRID);
     let cs = 10.0 / GRID as f32;
@@ -23,12 +24,14 @@ fn split(n: usize, shift: f32) -> Split {
         for j in 0..GRID {
             for i in 0..GRID {
                 let (x, y) = (-5.0 + (i as f32 + 0.5) * cs, -5.0 + (j as f32 + 0.5) * cs);
-                let inside = (x - cx).abs() < 0.6 && (y - 1.0).abs() < 0.4;
-                if inside {
+                let inside = (x - cx).abs() < 0.6 && y > 0.6 && y < 2.2;
+                if inside && y < 1.0 {
                     map[j * GRID + i] = 1;
+                }
+                if inside {
                     truth.push([x, y]);
                 }
-                if (x - cx).abs() < 0.6 + cs && (y - 1.0).abs() < 0.4 + cs {
+                if (x - cx).abs() < 0.6 + cs && y > 0.6 - cs && y < 2.2 + cs {
                     free[j * GRID + i] = 0;
                 }
             }
@@ -67,6 +70,7 @@ fn a_tiny_training_run_drives_the_inclusion_loss_down() {
     let (model, logs) = train(&data, &data, &opts(), &arch(), &device, |_| {}).unwrap();
     let trained = evaluate(&model, &data, &opts(), &device);
     assert!(logs.len() >= 2);
+    assert!(untrained > 0.1, "the untrained network already covers the hidden part ({untrained})");
     assert!(trained < 0.5 * untrained, "inclusion loss {untrained} -> {trained}");
 }
 
