@@ -12,7 +12,7 @@ ensure_software_vulkan
 ensure_runtime_dir
 cargo build --release --locked --workspace --bins
 out="${GMIPC_OUT:-out/run-mixed}"
-target/release/gmipc run --scenario mixed --seed 9000001 --ipc models/gm-ipc-mixed.safetensors --out "$out" "$@"
+target/release/gmipc run --scenario mixed --seed 9000000 --ipc models/gm-ipc-mixed.safetensors --out "$out" "$@"
 echo
 echo "summary.json:"
 cat "$out/summary.json"

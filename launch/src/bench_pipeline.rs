@@ -44,7 +44,7 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
     for r in 0..runs {
         let dir = a.out.join(format!("run-{r}"));
         let mut cmd = Command::new(&exe);
-        cmd.args(["run", "--scenario", "mixed", "--seed", "9000001", "--ipc", &a.model, "--out"]).arg(&dir);
+        cmd.args(["run", "--scenario", "mixed", "--seed", "9000000", "--ipc", &a.model, "--out"]).arg(&dir);
         if a.quick {
             cmd.args(["--steps", "40"]);
         }
@@ -74,7 +74,7 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
         )
         .collect();
     println!(
-        "{} lockstep runs of mixed seed 9000001 with {}; ms per control step, median over runs",
+        "{} lockstep runs of mixed seed 9000000 with {}; ms per control step, median over runs",
         runs, a.model
     );
     println!("{:<34} {:>8} {:>8} {:>8} {:>8}", "", "p50", "p90", "p99", "max");

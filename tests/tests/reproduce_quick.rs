@@ -44,7 +44,9 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
         serde_json::from_slice(&std::fs::read(out.join("eval/gm-ipc-mixed/nav.json")).unwrap()).unwrap();
     assert_eq!(nav["trials"], 1);
     // (table, a column our run always fills: nav has no path figures without a success)
-    for (t, col) in [("table1_validity", 2), ("table2_ablation", 2), ("table3_nav", 10), ("table4_confidence", 1)] {
+    for (t, col) in
+        [("table1_validity", 2), ("table2_ablation", 2), ("table3_nav", 10), ("table4_confidence", 1)]
+    {
         let md = std::fs::read_to_string(out.join("tables").join(format!("{t}.md"))).unwrap();
         let csv = std::fs::read_to_string(out.join("tables").join(format!("{t}.csv"))).unwrap();
         assert!(md.lines().count() >= 5 && csv.lines().count() >= 4, "{t}:\n{md}");
