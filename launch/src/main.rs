@@ -53,7 +53,7 @@ enum Command {
     Run(run::Args),
     /// Record training data: randomised trials of a scenario driven by the data-collection
     /// controller (planner on oracle ellipses with exploration noise), split into train,
-    /// validation and test by disjoint seed ranges.
+    /// validation and calibration by disjoint seed ranges.
     Datagen(learn::DatagenArgs),
     /// Train a GM-IPC network (K components) on a datagen directory; shows each epoch and
     /// writes the weights (safetensors), a JSON sidecar and a CSV log.
