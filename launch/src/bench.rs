@@ -1,11 +1,13 @@
 //! `gmipc bench …`: measured figures, printed as a table and written as JSON.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use gmipc_eval::Canvas;
+use gmipc_eval::charts::{Scale, grouped_bars};
 use gmipc_eval::write::write_json;
 use gmipc_sim::{DepthCamera, Frame, Scenario, Scene, rng_for};
-use serde_json::json;
+use serde_json::{Value, json};
 
 use crate::Failure;
 use crate::scene_cmd::load_config;
@@ -47,9 +49,12 @@ pub struct TrainBenchArgs {
     /// burn backend: flex (default), ndarray or wgpu (the last two need the cargo feature).
     #[arg(long, default_value = "flex")]
     backend: String,
-    /// Write train.json into this directory.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    /// 3 steps and 30 inferences: a check that it works, not a measurement.
+    #[arg(long)]
+    quick: bool,
+    /// Directory for train.json and train.png.
+    #[arg(long, value_name = "DIR", default_value = "out/bench-train")]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -61,9 +66,12 @@ pub struct PerceptionArgs {
     scenario: Scenario,
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Write perception.json into this directory.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    /// 20 frames: a check that it works, not a measurement.
+    #[arg(long)]
+    quick: bool,
+    /// Directory for perception.json and perception.png.
+    #[arg(long, value_name = "DIR", default_value = "out/bench-perception")]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -73,9 +81,12 @@ pub struct PlannerArgs {
     runs: usize,
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Write planner.json into this directory.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    /// One run per ellipse count: a check that it works, not a measurement.
+    #[arg(long)]
+    quick: bool,
+    /// Directory for planner.json and planner.png.
+    #[arg(long, value_name = "DIR", default_value = "out/bench-planner")]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -87,9 +98,12 @@ pub struct CameraArgs {
     scenario: Scenario,
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Write camera.json into this directory.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    /// 20 frames: a check that it works, not a measurement.
+    #[arg(long)]
+    quick: bool,
+    /// Directory for camera.json and camera.png.
+    #[arg(long, value_name = "DIR", default_value = "out/bench-camera")]
+    out: PathBuf,
 }
 
 /// (p50, p90, p99, max) of `samples`, which it sorts.
@@ -98,6 +112,24 @@ pub fn percentiles(samples: &mut [f64]) -> [f64; 4] {
     let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
     [at(0.5), at(0.9), at(0.99), samples[samples.len() - 1]]
 }
+
+/// Writes DIR/NAME.json and DIR/NAME.png (both atomically) and says so.
+pub fn write_outputs(dir: &Path, name: &str, doc: &Value, chart: &Canvas) -> Result<(), Failure> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
+    let (json, png) = (dir.join(format!("{name}.json")), dir.join(format!("{name}.png")));
+    write_json(&json, doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", json.display())))?;
+    chart.save(&png).map_err(Failure::runtime)?;
+    println!("wrote {} and {}", json.display(), png.display());
+    Ok(())
+}
+
+/// One bar group of p50 / p90 / p99 / max.
+pub fn quantile_group(name: &str, q: [f64; 4]) -> (String, Vec<Option<f64>>) {
+    (name.to_owned(), q.iter().map(|&v| Some(v)).collect())
+}
+
+pub const QUANTILES: [&str; 4] = ["p50", "p90", "p99", "max"];
 
 pub fn run(bench: Bench) -> Result<(), Failure> {
     match bench {
@@ -112,7 +144,10 @@ pub fn run(bench: Bench) -> Result<(), Failure> {
     }
 }
 
-fn camera(args: CameraArgs) -> Result<(), Failure> {
+fn camera(mut args: CameraArgs) -> Result<(), Failure> {
+    if args.quick {
+        args.frames = 20;
+    }
     if args.frames == 0 {
         return Err(Failure::input("--frames must be at least 1"));
     }
@@ -145,19 +180,18 @@ fn camera(args: CameraArgs) -> Result<(), Failure> {
     println!("  ms per frame: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}");
     println!("  mean returns per frame: {:.0}", points as f64 / args.frames as f64);
     println!("  real-time budget at 10 Hz: 100 ms; p99 uses {:.1} % of it", p99);
-    if let Some(dir) = args.out {
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
-        let doc = json!({
-            "bench": "camera", "width": w, "height": h, "scenario": args.scenario.as_str(),
-            "frames": args.frames, "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max },
-            "mean_returns": points as f64 / args.frames as f64,
-        });
-        let path = dir.join("camera.json");
-        write_json(&path, &doc)
-            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-    }
-    Ok(())
+    let doc = json!({
+        "bench": "camera", "quick": args.quick, "width": w, "height": h, "scenario": args.scenario.as_str(),
+        "frames": args.frames, "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max },
+        "mean_returns": points as f64 / args.frames as f64,
+    });
+    let chart = grouped_bars(
+        &format!("DEPTH CAMERA {w} X {h}, MS PER FRAME"),
+        &QUANTILES,
+        &[quantile_group("ray casting", [p50, p90, p99, max])],
+        Scale::Shared,
+    );
+    write_outputs(&args.out, "camera", &doc, &chart)
 }
 
 /// `count` ellipses strewn across the straight path from (0, -4) to (0, 4).
@@ -178,7 +212,13 @@ fn bench_ellipses(count: usize, run: usize) -> Vec<gmipc_planner::Ellipse> {
         .collect()
 }
 
-fn planner(args: PlannerArgs) -> Result<(), Failure> {
+fn planner(mut args: PlannerArgs) -> Result<(), Failure> {
+    if args.quick {
+        args.runs = 1;
+    }
+    if args.runs == 0 {
+        return Err(Failure::input("--runs must be at least 1"));
+    }
     let config = load_config(&args.config)?;
     let n = config.planner.horizon;
     println!(
@@ -189,7 +229,7 @@ fn planner(args: PlannerArgs) -> Result<(), Failure> {
         "  {:>8} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
         "ellipses", "steps", "p50 ms", "p90 ms", "p99 ms", "max ms", "fallback", "reached"
     );
-    let mut rows = Vec::new();
+    let (mut rows, mut groups) = (Vec::new(), Vec::new());
     for count in [1usize, 2, 7] {
         let mut ms = Vec::new();
         let (mut fallbacks, mut reached) = (0u64, 0usize);
@@ -216,19 +256,19 @@ fn planner(args: PlannerArgs) -> Result<(), Failure> {
         );
         rows.push(json!({ "ellipses": count, "steps": steps, "ms": { "p50": p50, "p90": p90, "p99": p99, "max": max },
             "fallback_steps": fallbacks, "reached": reached, "runs": args.runs }));
+        groups.push(quantile_group(&format!("K = {count}"), [p50, p90, p99, max]));
     }
-    if let Some(dir) = args.out {
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
-        let path = dir.join("planner.json");
-        let doc = json!({ "bench": "planner", "horizon": n, "sqp_iterations": config.planner.sqp_iterations, "rows": rows });
-        write_json(&path, &doc)
-            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-    }
-    Ok(())
+    let doc = json!({ "bench": "planner", "quick": args.quick, "horizon": n,
+        "sqp_iterations": config.planner.sqp_iterations, "rows": rows });
+    let chart =
+        grouped_bars(&format!("PLANNER SOLVE MS PER STEP, N = {n}"), &QUANTILES, &groups, Scale::Shared);
+    write_outputs(&args.out, "planner", &doc, &chart)
 }
 
-fn perception(args: PerceptionArgs) -> Result<(), Failure> {
+fn perception(mut args: PerceptionArgs) -> Result<(), Failure> {
+    if args.quick {
+        args.frames = 20;
+    }
     if args.frames == 0 {
         return Err(Failure::input("--frames must be at least 1"));
     }
@@ -262,17 +302,16 @@ fn perception(args: PerceptionArgs) -> Result<(), Failure> {
     let [p50, p90, p99, max] = percentiles(&mut ms);
     println!("perception, scenario {}, {} frames, rasterization on {adapter}", args.scenario, args.frames);
     println!("  ms per frame: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}");
-    if let Some(dir) = args.out {
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
-        let doc = json!({ "bench": "perception", "scenario": args.scenario.as_str(), "frames": args.frames,
-            "adapter": adapter.name, "adapter_kind": adapter.kind.as_str(),
-            "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max } });
-        let path = dir.join("perception.json");
-        write_json(&path, &doc)
-            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-    }
-    Ok(())
+    let doc = json!({ "bench": "perception", "quick": args.quick, "scenario": args.scenario.as_str(),
+        "frames": args.frames, "adapter": adapter.name, "adapter_kind": adapter.kind.as_str(),
+        "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max } });
+    let chart = grouped_bars(
+        "PERCEPTION MS PER FRAME",
+        &QUANTILES,
+        &[quantile_group(&format!("cloud to map ({})", adapter.kind.as_str()), [p50, p90, p99, max])],
+        Scale::Shared,
+    );
+    write_outputs(&args.out, "perception", &doc, &chart)
 }
 
 /// A synthetic split: one random box obstacle per sample, its cells set and its lattice as V_t.
@@ -307,11 +346,14 @@ fn synthetic_split(n: usize, grid: usize) -> gmipc_ipc::dataset::Split {
     s
 }
 
-fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
+fn train_bench(mut args: TrainBenchArgs) -> Result<(), Failure> {
     use burn::optim::{AdamConfig, GradientsParams};
     use burn::prelude::*;
     use gmipc_ipc::model::{Architecture, GmIpc};
     use gmipc_ipc::train::{TrainOptions, batch_with, losses};
+    if args.quick {
+        args.steps = 3;
+    }
     if args.steps == 0 || args.components == 0 || args.components > shared_types::limits::K_MAX {
         return Err(Failure::input("--steps must be at least 1 and --components 1..=8"));
     }
@@ -336,12 +378,13 @@ fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
             ms.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     }
-    let [p50, p90, p99, _] = percentiles(&mut ms);
+    let [p50, p90, p99, pmax] = percentiles(&mut ms);
     let samples = opts.batch as f64 / (p50 / 1e3);
     // Inference as the ipc stage runs it: one map, plain device, no autodiff.
     let infer_model = model.valid();
     let mut inf = Vec::new();
-    for k in 0..210 {
+    let inferences = if args.quick { 30 } else { 200 };
+    for k in 0..inferences + 10 {
         let b = batch_with(&split, &[k % split.steps()], &opts, &mut rng, &plain, false);
         let t0 = Instant::now();
         let m = infer_model.forward(b.maps, b.states);
@@ -350,7 +393,7 @@ fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
             inf.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     }
-    let [i50, i90, i99, _] = percentiles(&mut inf);
+    let [i50, i90, i99, imax] = percentiles(&mut inf);
     println!("GM-IPC network, K = {}, 128 x 128 maps, burn backend {}", args.components, args.backend);
     println!(
         "  training step (batch {}, forward + backward + Adam, incl. batch assembly): p50 {p50:.1} ms, p90 {p90:.1} ms, p99 {p99:.1} ms",
@@ -358,15 +401,18 @@ fn train_bench(args: TrainBenchArgs) -> Result<(), Failure> {
     );
     println!("  throughput at p50: {samples:.0} samples/s");
     println!("  inference, one map: p50 {i50:.3} ms, p90 {i90:.3} ms, p99 {i99:.3} ms");
-    if let Some(dir) = args.out {
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
-        let doc = json!({ "bench": "train", "backend": args.backend, "components": args.components, "batch": opts.batch,
-            "train_step_ms": { "p50": p50, "p90": p90, "p99": p99 }, "samples_per_s": samples,
-            "inference_ms": { "p50": i50, "p90": i90, "p99": i99 } });
-        let path = dir.join("train.json");
-        write_json(&path, &doc)
-            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-    }
-    Ok(())
+    let doc = json!({ "bench": "train", "quick": args.quick, "backend": args.backend,
+        "components": args.components, "batch": opts.batch, "steps": args.steps,
+        "train_step_ms": { "p50": p50, "p90": p90, "p99": p99, "max": pmax }, "samples_per_s": samples,
+        "inference_ms": { "p50": i50, "p90": i90, "p99": i99, "max": imax } });
+    let chart = grouped_bars(
+        &format!("GM-IPC NETWORK ON {}, MS", args.backend.to_uppercase()),
+        &QUANTILES,
+        &[
+            quantile_group(&format!("train step, batch {}", opts.batch), [p50, p90, p99, pmax]),
+            quantile_group("inference, one map", [i50, i90, i99, imax]),
+        ],
+        Scale::PerGroup,
+    );
+    write_outputs(&args.out, "train", &doc, &chart)
 }

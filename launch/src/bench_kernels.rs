@@ -5,23 +5,26 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use gmipc_eval::write::write_json;
+use gmipc_eval::charts::{Scale, grouped_bars};
 use gpu_kernels::rasterize_cpu;
 use gpu_kernels::union_area::{AreaEllipse, AreaQuery, AreaRect, union_area_cpu};
 use serde_json::json;
 use shared_types::GridSpec;
 
 use crate::Failure;
-use crate::bench::percentiles;
+use crate::bench::{QUANTILES, percentiles, write_outputs};
 
 #[derive(clap::Args)]
 pub struct KernelArgs {
     /// Repetitions timed per variant (after 2 warm-up calls).
     #[arg(long, default_value_t = 10)]
     reps: usize,
-    /// Write kernels.json into this directory.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    /// 2 repetitions: a check that it works, not a measurement.
+    #[arg(long)]
+    quick: bool,
+    /// Directory for kernels.json and kernels.png.
+    #[arg(long, value_name = "DIR", default_value = "out/bench-kernels")]
+    out: PathBuf,
 }
 
 fn time(reps: usize, mut f: impl FnMut() -> Result<(), String>) -> Result<[f64; 4], Failure> {
@@ -36,7 +39,10 @@ fn time(reps: usize, mut f: impl FnMut() -> Result<(), String>) -> Result<[f64; 
     Ok(percentiles(&mut ms))
 }
 
-pub fn kernels(args: KernelArgs) -> Result<(), Failure> {
+pub fn kernels(mut args: KernelArgs) -> Result<(), Failure> {
+    if args.quick {
+        args.reps = 2;
+    }
     if args.reps == 0 {
         return Err(Failure::input("--reps must be at least 1"));
     }
@@ -98,18 +104,20 @@ pub fn kernels(args: KernelArgs) -> Result<(), Failure> {
     for (n, t) in names.iter().zip(&raster) {
         println!("  {n:<26} p50 {:>8.3} ms  p99 {:>8.3} ms", t[0], t[2]);
     }
-    if let Some(dir) = args.out {
-        let doc = json!({
-            "bench": "kernels", "adapter": adapter, "cores": cores, "reps": args.reps,
-            "union_area_ms": { "adapter": area[0], "cpu_1_thread": area[1], "cpu_all_cores": area[2], "columns": ["p50", "p90", "p99", "max"] },
-            "rasterize_ms": { "adapter": raster[0], "cpu_1_thread": raster[1], "columns": ["p50", "p90", "p99", "max"] },
-        });
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
-        let path = dir.join("kernels.json");
-        write_json(&path, &doc)
-            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-        println!("wrote {}", path.display());
-    }
-    Ok(())
+    let doc = json!({
+        "bench": "kernels", "quick": args.quick, "adapter": adapter, "cores": cores, "reps": args.reps,
+        "union_area_ms": { "adapter": area[0], "cpu_1_thread": area[1], "cpu_all_cores": area[2], "columns": QUANTILES },
+        "rasterize_ms": { "adapter": raster[0], "cpu_1_thread": raster[1], "columns": QUANTILES },
+    });
+    // p50 of each variant, each kernel on its own scale (about 200 ms against 0.5 ms).
+    let chart = grouped_bars(
+        "KERNELS, P50 MS",
+        &["adapter", "cpu 1 thread", "cpu all cores"],
+        &[
+            ("union area 4M".to_owned(), area.iter().map(|t| Some(t[0])).collect()),
+            ("rasterize 19k".to_owned(), vec![Some(raster[0][0]), Some(raster[1][0]), None]),
+        ],
+        Scale::PerGroup,
+    );
+    write_outputs(&args.out, "kernels", &doc, &chart)
 }

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use gmipc_eval::write::write_json;
+use gmipc_eval::charts::{Scale, grouped_bars};
 use serde_json::{Value, json};
 
 use crate::Failure;
@@ -26,11 +26,11 @@ pub struct PipelineArgs {
 }
 
 /// Copies of payload bytes per control step beyond each producer's own write, by design (see
-/// each stage's binary): the sim ray-casts into a Vec and copies it into the loaned cloud once;
-/// perception rasterizes straight into the loaned map; the ipc and planner stages write their
-/// fixed-size messages in place; every receiver reads in place.
+/// each stage's binary): the sim ray-casts straight into the loaned cloud slice
+/// (SlicePublisher::send_in_place); perception rasterizes straight into the loaned map; the ipc
+/// and planner stages write their fixed-size messages in place; every receiver reads in place.
 const COPIES: [(&str, u32); 4] =
-    [("point cloud (sim)", 1), ("occupancy (perception)", 0), ("mixture (ipc)", 0), ("command (planner)", 0)];
+    [("point cloud (sim)", 0), ("occupancy (perception)", 0), ("mixture (ipc)", 0), ("command (planner)", 0)];
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -78,7 +78,7 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
         runs, a.model
     );
     println!("{:<34} {:>8} {:>8} {:>8} {:>8}", "", "p50", "p90", "p99", "max");
-    let mut table = serde_json::Map::new();
+    let (mut table, mut groups) = (serde_json::Map::new(), Vec::new());
     for (group, key) in &rows {
         let q: Vec<f64> = ["p50", "p90", "p99", "max"]
             .iter()
@@ -86,16 +86,17 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
             .collect();
         println!("{:<34} {:>8.3} {:>8.3} {:>8.3} {:>8.3}", key, q[0], q[1], q[2], q[3]);
         table.insert(key.clone(), json!({ "p50": q[0], "p90": q[1], "p99": q[2], "max": q[3] }));
+        let short =
+            key.replace("end_to_end", "end to end").replace("perception", "perc").replace("planner", "plan");
+        groups.push((short.replace("_to_", ">"), vec![Some(q[0]), Some(q[2])]));
     }
     println!("payload copies per step beyond the producer's write:");
     for (what, n) in COPIES {
         println!("  {what:<26} {n}");
     }
-    let doc = json!({ "bench": "pipeline", "model": a.model, "runs": runs, "ms": table,
+    let doc = json!({ "bench": "pipeline", "quick": a.quick, "model": a.model, "runs": runs, "ms": table,
         "copies_per_step": COPIES.iter().map(|(w, n)| json!({ "payload": w, "copies": n })).collect::<Vec<_>>(),
         "adapter": summaries[0]["compute_adapter"] });
-    let path = a.out.join("pipeline.json");
-    write_json(&path, &doc).map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-    println!("wrote {}", path.display());
-    Ok(())
+    let chart = grouped_bars("PIPELINE MS PER STEP: STAGES, HOPS", &["p50", "p99"], &groups, Scale::Shared);
+    crate::bench::write_outputs(&a.out, "pipeline", &doc, &chart)
 }

@@ -12,7 +12,6 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use gmipc_bus::{Bus, Publisher, SlicePublisher, SliceSubscriber, Subscriber};
-use gmipc_eval::write::write_json;
 use serde_json::json;
 use shared_types::bench::{BENCH_MAX_WORDS, BenchPing, BenchPong, bench_word};
 use shared_types::monotonic_ns;
@@ -32,9 +31,9 @@ pub struct TransportArgs {
     /// 30 messages per size: a check that it works, not a measurement.
     #[arg(long)]
     quick: bool,
-    /// Write transport.json and transport.png into this directory.
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
+    /// Directory for transport.json and transport.png.
+    #[arg(long, value_name = "DIR", default_value = "out/bench-transport")]
+    out: PathBuf,
 }
 
 /// The receiving end, run as a child process.
@@ -247,17 +246,9 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
     let speedup = get(big, "uds", "hop_plus_read_us") / get(big, "iceoryx2", "hop_plus_read_us");
     println!("iceoryx2 hop at 4 MiB / at 1 KiB: {flat:.2}x (target <= 1.5x)");
     println!("4 MiB hop + read, socket / iceoryx2: {speedup:.1}x (target >= 3x)");
-    if let Some(dir) = a.out {
-        std::fs::create_dir_all(&dir).map_err(|e| err(format!("cannot create {}: {e}", dir.display())))?;
-        let doc = json!({ "bench": "transport", "rows": rows, "hop_4mib_over_1kib": flat,
-            "hop_plus_read_4mib_socket_over_iceoryx2": speedup, "units": "microseconds [p50, p99]" });
-        let path = dir.join("transport.json");
-        write_json(&path, &doc).map_err(|e| err(format!("cannot write {}: {e}", path.display())))?;
-        let png = dir.join("transport.png");
-        plot(&rows).save(&png).map_err(err)?;
-        println!("wrote {} and {}", path.display(), png.display());
-    }
-    Ok(())
+    let doc = json!({ "bench": "transport", "quick": a.quick, "rows": rows, "hop_4mib_over_1kib": flat,
+        "hop_plus_read_4mib_socket_over_iceoryx2": speedup, "units": "microseconds [p50, p99]" });
+    crate::bench::write_outputs(&a.out, "transport", &doc, &plot(&rows))
 }
 
 /// Hop + read p50 against payload size, log-log, one line per transport.

@@ -4,6 +4,7 @@ mod bench;
 mod bench_kernels;
 mod bench_pipeline;
 mod bench_transport;
+mod calibrate_cmd;
 mod eval_cmd;
 mod info;
 mod learn;
@@ -58,6 +59,9 @@ enum Command {
     /// Train a GM-IPC network (K components) on a datagen directory; shows each epoch and
     /// writes the weights (safetensors), a JSON sidecar and a CSV log.
     Train(learn::TrainArgs),
+    /// Re-choose a model's covariance scale on closed-loop trials the model drives itself
+    /// (split conformal, in rounds until the scale settles) and write it into its sidecar.
+    Calibrate(calibrate_cmd::Args),
     /// Evaluate a mixture provider (a model file, em or oracle) on held-out scenes.
     #[command(subcommand)]
     Eval(eval_cmd::Eval),
@@ -100,6 +104,7 @@ fn main() -> ExitCode {
         Command::Datagen(args) => learn::datagen(args),
         Command::Eval(e) => eval_cmd::run(e),
         Command::Train(args) => learn::train_cmd(args),
+        Command::Calibrate(a) => calibrate_cmd::run(a),
         Command::Bench(b) => bench::run(b),
         Command::Reproduce(a) => reproduce::run(a),
     };

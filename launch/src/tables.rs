@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use gmipc_eval::charts::{Scale, grouped_bars};
 use gmipc_eval::write::atomic_write;
-use gmipc_eval::{Canvas, Rgb};
 use serde_json::Value;
 
 use crate::reproduce::SCENARIOS;
@@ -229,7 +229,7 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
                 )
             })
             .collect();
-        let c = bar_chart(title, models, &groups);
+        let c = grouped_bars(title, models, &groups, Scale::Shared);
         let p = figs.join(format!("{}.png", key.replace('.', "_")));
         c.save(&p)?;
         Ok(p)
@@ -245,42 +245,4 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
     )?);
     written.push(bars("success_rate", "nav.json", &models, "NAVIGATION SUCCESS")?);
     Ok(written)
-}
-
-const COLOURS: [Rgb; 3] = [[120, 60, 170], [230, 140, 30], [40, 140, 200]];
-
-/// Grouped bars, one group per scenario, one bar per model (missing values left out), each
-/// scaled to the largest value.
-fn bar_chart(title: &str, models: &[&str], groups: &[(String, Vec<Option<f64>>)]) -> Canvas {
-    let mut c = Canvas::new(640, 0.0, 1.0);
-    let top = groups.iter().flat_map(|(_, v)| v.iter().flatten()).cloned().fold(0.0, f64::max).max(1e-9);
-    c.text(10, 10, title, [0, 0, 0], 2);
-    for (i, m) in models.iter().enumerate() {
-        let x = 10 + 160 * i as i64;
-        for dx in 0..14 {
-            for dy in 0..14 {
-                c.set(x + dx, 40 + dy, COLOURS[i % 3]);
-            }
-        }
-        c.text(x + 20, 42, &m.to_uppercase(), [0, 0, 0], 1);
-    }
-    c.text(460, 42, &format!("MAX {top:.3}"), [0, 0, 0], 1);
-    let (base, height) = (600i64, 500.0);
-    let width = 640 / groups.len().max(1) as i64;
-    for (g, (name, values)) in groups.iter().enumerate() {
-        let x0 = g as i64 * width + 20;
-        for (i, v) in values.iter().enumerate() {
-            let Some(v) = v else { continue };
-            let h = (v / top * height).round() as i64;
-            let x = x0 + i as i64 * 40;
-            for dx in 0..34 {
-                for dy in 0..h.max(1) {
-                    c.set(x + dx, base - dy, COLOURS[i % 3]);
-                }
-            }
-            c.text(x, base - h - 12, &format!("{v:.2}"), [0, 0, 0], 1);
-        }
-        c.text(x0, base + 10, &name.to_uppercase(), [0, 0, 0], 2);
-    }
-    c
 }

@@ -106,6 +106,11 @@ pub struct CloudHeader {
     pub robot: RobotState,
     pub camera: CameraPose,
     pub intrinsics: Intrinsics,
+    /// Slots at the end of the slice that hold no point: the sim loans a slice of the camera's
+    /// pixel count and ray-casts straight into it, so it knows the count only afterwards.
+    /// 0 = every item is a point (what a producer that sends a copy leaves).
+    pub unused: u32,
+    pub reserved: u32,
 }
 
 impl Validate for CloudHeader {
@@ -126,10 +131,23 @@ impl Validate for CloudHeader {
 }
 
 impl CloudHeader {
-    /// The header, the length against the camera's pixel count, and every point finite.
-    pub fn validate_cloud(&self, points: &[Point]) -> Result<(), ValidationError> {
+    /// The points of a received slice: all but the `unused` slots at its end.
+    pub fn points<'a>(&self, items: &'a [Point]) -> &'a [Point] {
+        &items[..items.len().saturating_sub(self.unused as usize)]
+    }
+
+    /// The header, the length against the camera's pixel count, `unused` against the length,
+    /// and every point finite.
+    pub fn validate_cloud(&self, items: &[Point]) -> Result<(), ValidationError> {
         self.validate()?;
-        max_len("points", points.len(), (self.intrinsics.width * self.intrinsics.height) as usize)?;
+        max_len("points", items.len(), (self.intrinsics.width * self.intrinsics.height) as usize)?;
+        if self.unused as usize > items.len() {
+            return Err(ValidationError::new(
+                "unused",
+                format!("{} unused slots in a slice of {}", self.unused, items.len()),
+            ));
+        }
+        let points = self.points(items);
         match points.iter().position(|p| !p.is_finite()) {
             None => Ok(()),
             Some(i) => {
@@ -384,7 +402,7 @@ mod tests {
         // Other programs that speak these services rely on the layout.
         assert_eq!(size_of::<Point>(), 16);
         assert_eq!(size_of::<Trace>(), 80);
-        assert_eq!(size_of::<CloudHeader>(), 160);
+        assert_eq!(size_of::<CloudHeader>(), 168);
         assert_eq!(size_of::<OccupancyHeader>(), 144);
         assert_eq!(size_of::<Mixture>(), 120 + 24 * K_MAX);
         assert_eq!(size_of::<Command>(), 112);
@@ -426,6 +444,11 @@ mod tests {
         assert_eq!(h.validate_cloud(&[p; 5]).unwrap_err().field, "points");
         let bad = Point { z: f32::NEG_INFINITY, ..p };
         assert_eq!(h.validate_cloud(&[p, bad]).unwrap_err().field, "points[1]");
+        // Unused slots at the end are not points: not validated, not returned.
+        let tail = CloudHeader { unused: 1, ..h };
+        assert!(tail.validate_cloud(&[p, bad]).is_ok());
+        assert_eq!(tail.points(&[p, bad]), &[p]);
+        assert_eq!(CloudHeader { unused: 3, ..h }.validate_cloud(&[p, p]).unwrap_err().field, "unused");
     }
 
     #[test]

@@ -23,6 +23,19 @@ fn full_cloud_crosses_between_two_processes_unchanged() {
 }
 
 #[test]
+fn a_cloud_written_in_place_arrives_without_its_unused_slots() {
+    let run = unique_run_id("inplace");
+    let mut receiver = Peer::spawn(PEER, &["recv-cloud", &run, "5"]);
+    receiver.expect_line("ready", T);
+    let mut sender = Peer::spawn(PEER, &["send-cloud", &run, "5", "--in-place"]);
+    assert_eq!(sender.expect_line("wrote", T), "wrote 18000 in place");
+    assert_eq!(receiver.expect_line("received", T), "received 18000 points, all equal");
+    sender.expect_line("acknowledged 1", T);
+    assert!(receiver.wait(T).success());
+    assert!(sender.wait(T).success());
+}
+
+#[test]
 fn receiver_rejects_non_finite_and_overlong_clouds_and_keeps_going() {
     let run = unique_run_id("reject");
     let mut receiver = Peer::spawn(PEER, &["recv-cloud", &run, "7"]);

@@ -115,6 +115,30 @@ impl<H: Header, T: Item> SlicePublisher<H, T> {
         self.finish(sample.write_from_slice(items))
     }
 
+    /// Sends a slice of `len` slots that `fill` writes in place through a [`SlotWriter`], for a
+    /// producer that learns how many items it has only while writing them (the camera's ray
+    /// casting). Slots it leaves are zeroed; returns how many it wrote.
+    pub fn send_in_place(
+        &self,
+        len: usize,
+        fill: impl FnOnce(&mut H, &mut SlotWriter<'_, T>),
+    ) -> Result<usize, BusError> {
+        self.check_len(len)?;
+        let mut sample = self.port.loan_slice_uninit(len).map_err(|e| BusError::transfer(&self.topic, e))?;
+        let mut header = H::default();
+        let mut writer = SlotWriter { slots: sample.payload_mut(), written: 0 };
+        fill(&mut header, &mut writer);
+        let written = writer.written;
+        for slot in &mut writer.slots[written..] {
+            slot.write(T::zeroed());
+        }
+        *sample.user_header_mut() = header;
+        // SAFETY: the writer initialised slots [0, written) and the loop above the rest.
+        let sample = unsafe { sample.assume_init() };
+        self.finish(sample)?;
+        Ok(written)
+    }
+
     /// Sends `len` zeroed items after `fill` wrote header and items in place (for scattered
     /// writes such as rasterizing into a grid).
     pub fn send_zeroed(&self, len: usize, fill: impl FnOnce(&mut H, &mut [T])) -> Result<(), BusError> {
@@ -131,6 +155,34 @@ impl<H: Header, T: Item> SlicePublisher<H, T> {
         sample.send().map_err(|e| BusError::transfer(&self.topic, e))?;
         self.wake.notify().map_err(|e| BusError::transfer(&self.topic, e))?;
         Ok(())
+    }
+}
+
+/// Appends items to a loaned slice, front to back; pushes past its end are refused.
+pub struct SlotWriter<'a, T> {
+    slots: &'a mut [core::mem::MaybeUninit<T>],
+    written: usize,
+}
+
+impl<T> SlotWriter<'_, T> {
+    /// Writes the next slot; false (and nothing written) when the slice is full.
+    pub fn push(&mut self, item: T) -> bool {
+        match self.slots.get_mut(self.written) {
+            Some(slot) => {
+                slot.write(item);
+                self.written += 1;
+                true
+            }
+            None => false,
+        }
+    }
+
+    pub fn written(&self) -> usize {
+        self.written
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.slots.len()
     }
 }
 
@@ -203,4 +255,22 @@ fn receive_checked<H: Header, T: Item>(
         return Err(BusError::Rejected { topic: topic.to_owned(), error });
     }
     Ok(Some(ReceivedSlice { sample }))
+}
+
+#[cfg(test)]
+mod tests {
+    use core::mem::MaybeUninit;
+
+    use super::SlotWriter;
+
+    #[test]
+    fn the_slot_writer_fills_front_to_back_and_refuses_past_the_end() {
+        let mut slots = [MaybeUninit::<u32>::uninit(); 3];
+        let mut w = SlotWriter { slots: &mut slots, written: 0 };
+        assert!(w.push(7) && w.push(8) && w.push(9));
+        assert!(!w.push(10));
+        assert_eq!((w.written(), w.capacity()), (3, 3));
+        // SAFETY: all three were written above.
+        assert_eq!(slots.map(|s| unsafe { s.assume_init() }), [7, 8, 9]);
+    }
 }

@@ -3,11 +3,13 @@
 
 pub mod areas;
 pub mod canvas;
+pub mod charts;
 pub mod datagen;
 pub mod evaluate;
 mod font;
 pub mod metrics;
 pub mod plots;
+pub mod recalibrate;
 pub mod runner;
 pub mod write;
 

@@ -110,8 +110,19 @@ fn measure(need: &[Vec<f64>], scale: f64, q: f64) -> (f64, f64) {
     (rates.iter().sum::<f64>() / n, rates.iter().filter(|&&r| r >= q).count() as f64 / n)
 }
 
-/// The calibrated scale for the per-step needs of a held-out split.
+/// The calibrated scale for the per-step needs of a held-out split, never below 1 (training's
+/// calibration only enlarges what the network gives).
 pub fn calibrate(need: &[Vec<f64>], point_quantile: f64, epsilon: f64) -> Result<Calibration, String> {
+    calibrate_with_floor(need, point_quantile, epsilon, 1.0)
+}
+
+/// `calibrate` with the served factor floored at `floor` instead of 1.
+pub fn calibrate_with_floor(
+    need: &[Vec<f64>],
+    point_quantile: f64,
+    epsilon: f64,
+    floor: f64,
+) -> Result<Calibration, String> {
     if !(0.0..=1.0).contains(&point_quantile) || !(epsilon > 0.0 && epsilon < 1.0) {
         return Err(format!(
             "calibration needs point_quantile in [0, 1] and epsilon in (0, 1), got {point_quantile} and {epsilon}"
@@ -138,7 +149,7 @@ pub fn calibrate(need: &[Vec<f64>], point_quantile: f64, epsilon: f64) -> Result
             "{uncoverable} of {n} calibration steps cannot be covered at any scale (empty map or no component): more than epsilon = {epsilon}"
         ));
     }
-    let scale = conformal.max(1.0);
+    let scale = conformal.max(floor);
     let (inclusion_before, valid_before) = measure(need, 1.0, point_quantile);
     let (inclusion_after, valid_after) = measure(need, scale, point_quantile);
     Ok(Calibration {

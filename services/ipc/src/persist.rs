@@ -50,8 +50,13 @@ pub fn save(model: &GmIpc, info: &ModelInfo, weights: &Path) -> Result<(), Strin
     let mut store = SafetensorsStore::from_bytes(None);
     model.save_into(&mut store).map_err(|e| format!("cannot serialize the model: {e}"))?;
     let bytes = store.get_bytes().map_err(|e| format!("cannot serialize the model: {e}"))?;
-    let json = serde_json::to_string_pretty(info).map_err(|e| e.to_string())?;
     write_atomic(weights, &bytes).map_err(|e| format!("cannot write {}: {e}", weights.display()))?;
+    save_info(info, weights)
+}
+
+/// Rewrites only the sidecar of `weights` (a new calibration), atomically.
+pub fn save_info(info: &ModelInfo, weights: &Path) -> Result<(), String> {
+    let json = serde_json::to_string_pretty(info).map_err(|e| e.to_string())?;
     let side = sidecar_path(weights);
     write_atomic(&side, json.as_bytes()).map_err(|e| format!("cannot write {}: {e}", side.display()))
 }

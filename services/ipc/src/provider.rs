@@ -144,6 +144,15 @@ impl Provider {
         })
     }
 
+    /// Serve a learned model's covariances at `scale` instead of its sidecar's cov_scale (the
+    /// closed-loop calibration tries scales before writing one); other providers ignore it.
+    pub fn with_cov_scale(mut self, scale: f64) -> Self {
+        if let Some(l) = &mut self.learned {
+            l.cov_scale = scale;
+        }
+        self
+    }
+
     pub fn kind(&self) -> &ProviderKind {
         &self.kind
     }

@@ -114,6 +114,22 @@ impl DepthCamera {
 
     /// One frame from the robot at `robot` facing `heading`, into `frame` (reusing its memory).
     pub fn capture(&self, robot: [f64; 2], heading: f64, rng: &mut impl Rng, frame: &mut Frame) {
+        let mut points = std::mem::take(&mut frame.points);
+        points.clear();
+        self.capture_with(robot, heading, rng, frame, |p| points.push(p));
+        frame.points = points;
+    }
+
+    /// `capture` handing each return to `emit` instead of `frame.points` (left empty): the sim
+    /// stage writes them straight into the loaned shared-memory slice. Same returns, same order.
+    pub fn capture_with(
+        &self,
+        robot: [f64; 2],
+        heading: f64,
+        rng: &mut impl Rng,
+        frame: &mut Frame,
+        mut emit: impl FnMut(Point),
+    ) {
         let c = &self.config;
         let (s, co) = heading.sin_cos();
         let (right, down, forward) =
@@ -136,7 +152,7 @@ impl DepthCamera {
             if drop || range < c.range_min || range > c.range_max {
                 continue;
             }
-            frame.points.push(Point {
+            emit(Point {
                 x: (ray.x * range) as f32,
                 y: (ray.y * range) as f32,
                 z: (ray.z * range) as f32,

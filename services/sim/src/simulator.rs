@@ -100,6 +100,18 @@ impl Simulator {
     pub fn observe(&mut self) {
         let mut rng = crate::rng_for(self.scene.seed, STREAM_CAMERA, self.step);
         self.camera.capture(self.robot.position, self.robot.heading, &mut rng, &mut self.frame);
+        self.see();
+    }
+
+    /// `observe`, each return handed to `emit` (in `observe`'s order) instead of kept:
+    /// `cloud()` is empty afterwards. The sim stage writes the cloud into shared memory this way.
+    pub fn observe_with(&mut self, emit: impl FnMut(Point)) {
+        let mut rng = crate::rng_for(self.scene.seed, STREAM_CAMERA, self.step);
+        self.camera.capture_with(self.robot.position, self.robot.heading, &mut rng, &mut self.frame, emit);
+        self.see();
+    }
+
+    fn see(&mut self) {
         self.visible = self.truth.visible(&self.frame.hits);
         self.truth.points(&self.visible, &mut self.truth_points);
     }
@@ -110,6 +122,7 @@ impl Simulator {
             robot: self.robot_state(),
             camera: self.frame.pose,
             intrinsics: self.camera.intrinsics(),
+            ..Default::default()
         }
     }
 

@@ -34,8 +34,8 @@ fn main() {
             }
         };
         let h = cloud.header();
-        let xy: Vec<[f32; 2]> = cloud
-            .items()
+        let xy: Vec<[f32; 2]> = h
+            .points(cloud.items())
             .iter()
             .filter(|p| p.is_finite())
             .map(|p| h.camera.to_world(p))

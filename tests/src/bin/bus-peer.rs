@@ -3,6 +3,7 @@
 //!
 //!   bus-peer recv-cloud RUN SEED          receive clouds until a valid one arrives, check it
 //!   bus-peer send-cloud RUN SEED [--bad]  send a cloud (after a NaN cloud and an overlong one)
+//!   bus-peer send-cloud RUN SEED --in-place  write 18,000 points in place into 19,200 slots
 //!   bus-peer publish-mixtures RUN TRIAL   publish a mixture every 20 ms until SIGTERM
 
 use std::process::ExitCode;
@@ -20,6 +21,7 @@ fn main() -> ExitCode {
     let arg = |i: usize| args.get(i).map(String::as_str).unwrap_or("");
     let result = match arg(0) {
         "recv-cloud" => recv_cloud(arg(1), arg(2).parse().unwrap_or(0)),
+        "send-cloud" if arg(3) == "--in-place" => send_cloud_in_place(arg(1), arg(2).parse().unwrap_or(0)),
         "send-cloud" => send_cloud(arg(1), arg(2).parse().unwrap_or(0), arg(3) == "--bad"),
         "publish-mixtures" => publish_mixtures(arg(1), arg(2).parse().unwrap_or(0)),
         other => {
@@ -50,13 +52,13 @@ fn recv_cloud(run: &str, seed: u64) -> Result<(), BusError> {
     loop {
         match clouds.recv(WAIT) {
             Ok(cloud) => {
-                let points = cloud.items();
-                let bad = (0..N).find(|&i| {
+                let points = cloud.header().points(cloud.items());
+                let bad = (0..points.len().max(1)).find(|&i| {
                     points.get(i).map(|p| bytemuck::bytes_of(p) != bytemuck::bytes_of(&test_point(seed, i)))
                         != Some(false)
                 });
                 match bad {
-                    None if points.len() == N => println!("received {} points, all equal", points.len()),
+                    None => println!("received {} points, all equal", points.len()),
                     _ => println!("mismatch: {} points, first difference at {bad:?}", points.len()),
                 }
                 handled += 1;
@@ -97,6 +99,24 @@ fn send_cloud(run: &str, seed: u64, bad_first: bool) -> Result<(), BusError> {
         send(N + 1, None)?;
     }
     send(N, None)
+}
+
+/// As the sim stage sends: a slice of the camera's pixel count, written in place, the end unused.
+fn send_cloud_in_place(run: &str, seed: u64) -> Result<(), BusError> {
+    let bus = Bus::open(run, "send-cloud")?;
+    let clouds = SlicePublisher::<CloudHeader, Point>::new(&bus, "point_cloud", N)?;
+    let mut acks = Subscriber::<Command>::new(&bus, "ack")?;
+    let written = clouds.send_in_place(N, |h, slots| {
+        *h = test_cloud_header(1);
+        for i in 0..18_000 {
+            slots.push(test_point(seed, i));
+        }
+        h.unused = (slots.capacity() - slots.written()) as u32;
+    })?;
+    println!("wrote {written} in place");
+    let a = acks.recv(WAIT)?;
+    println!("acknowledged {}", a.trace.seq);
+    Ok(())
 }
 
 fn publish_mixtures(run: &str, trial: u64) -> Result<(), BusError> {

@@ -23,8 +23,17 @@ struct Args {
 }
 
 /// Only the header must be sound: bad points are dropped by the stage itself, with a reason.
-fn header_only(h: &CloudHeader, _: &[Point]) -> Result<(), ValidationError> {
-    h.validate()
+/// The header and its `unused` count; the points themselves are checked (and bad ones dropped
+/// with a note) by the stage core.
+fn header_only(h: &CloudHeader, items: &[Point]) -> Result<(), ValidationError> {
+    h.validate()?;
+    if h.unused as usize > items.len() {
+        return Err(ValidationError::new(
+            "unused",
+            format!("{} unused slots in a slice of {}", h.unused, items.len()),
+        ));
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -62,7 +71,8 @@ fn run(args: Args) -> Result<(), String> {
             Ok(cloud) => {
                 let mut notes = Vec::new();
                 maps.send_zeroed(cells, |h, map| {
-                    notes = perception.process(cloud.header(), cloud.items(), h, map).notes;
+                    let points = cloud.header().points(cloud.items());
+                    notes = perception.process(cloud.header(), points, h, map).notes;
                     h.trace.stamp(Stamp::PerceptionPublish);
                 })
                 .map_err(|e| e.to_string())?;

@@ -93,10 +93,19 @@ fn run(args: Args) -> Result<(), String> {
     let mut interrupted = false;
     while sim.status() == TrialStatus::Running && !interrupted {
         let seq = sim.step();
-        sim.observe();
-        let mut header = sim.cloud_header();
-        header.trace.stamp(Stamp::SimPublish);
-        clouds.send_from_slice(|h| *h = header, sim.cloud()).map_err(|e| e.to_string())?;
+        // Ray casting writes each return straight into the loaned slice (no copy); the slots
+        // past the last return are marked unused in the header.
+        let slots = clouds.max_len();
+        clouds
+            .send_in_place(slots, |h, points| {
+                sim.observe_with(|p| {
+                    points.push(p);
+                });
+                *h = sim.cloud_header();
+                h.unused = (slots - points.written()) as u32;
+                h.trace.stamp(Stamp::SimPublish);
+            })
+            .map_err(|e| e.to_string())?;
         let truth = sim.truth_header();
         truths.send_from_slice(|h| *h = truth, sim.truth_points()).map_err(|e| e.to_string())?;
 

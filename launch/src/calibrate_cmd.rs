@@ -1,0 +1,123 @@
+//! `gmipc calibrate`: choose a model's covariance scale on closed-loop trials it drives itself
+//! (gmipc_eval::recalibrate) and write it into the sidecar. The weights are not touched; the
+//! previous calibration is kept in the sidecar beside the new one.
+
+use std::path::PathBuf;
+
+use gmipc_eval::recalibrate::{CLOSED_LOOP_BASE, Request, recalibrate};
+use gmipc_ipc::persist;
+use gmipc_sim::Scenario;
+use serde_json::json;
+
+use crate::Failure;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The model (.safetensors) whose sidecar gets the new scale.
+    #[arg(long, value_name = "MODEL.safetensors")]
+    model: PathBuf,
+    #[arg(long)]
+    scenario: Scenario,
+    /// Closed-loop trials per round (two threads).
+    #[arg(long, default_value_t = 40)]
+    trials: usize,
+    /// First scene seed: its own range, apart from training data and evaluation seeds.
+    #[arg(long, default_value_t = CLOSED_LOOP_BASE)]
+    seed: u64,
+    /// A new step should be valid (>= QUANTILE of its V_t covered) with probability at least
+    /// 1 - EPSILON.
+    #[arg(long, default_value_t = 0.02)]
+    epsilon: f64,
+    #[arg(long, default_value_t = 0.95, value_name = "QUANTILE")]
+    quantile: f64,
+    /// Rounds at most (each drives at the previous round's scale).
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+    /// Stop when a round's factor is within this of 1.
+    #[arg(long, default_value_t = 0.05)]
+    tolerance: f64,
+    /// The planner's gamma while driving: as `gmipc eval` (auto = fixed for K <= 2).
+    #[arg(long, default_value = "auto", value_parser = ["auto", "adaptive", "fixed"])]
+    gamma: String,
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Print the scale, write nothing.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+pub fn run(a: Args) -> Result<(), Failure> {
+    let model = a.model.to_string_lossy().into_owned();
+    let spec = crate::eval_cmd::spec(&model, a.scenario, a.trials, a.seed, &a.config, &a.gamma, false)?;
+    let info = persist::load_info(&a.model).map_err(Failure::input)?;
+    if !(a.tolerance >= 0.0) || a.rounds == 0 {
+        return Err(Failure::input("--rounds must be at least 1 and --tolerance at least 0"));
+    }
+    let req = Request {
+        model: &a.model,
+        scenario: a.scenario,
+        seeds: a.seed..a.seed + a.trials as u64,
+        config: &spec.config,
+        point_quantile: a.quantile,
+        epsilon: a.epsilon,
+        max_rounds: a.rounds,
+        tolerance: a.tolerance,
+    };
+    println!(
+        "closed-loop calibration of {} on {} ({} trials per round, seeds {}..{}), scale now {:.3}",
+        a.model.display(),
+        a.scenario.as_str(),
+        a.trials,
+        a.seed,
+        a.seed + a.trials as u64,
+        info.cov_scale
+    );
+    let trials = a.trials;
+    let (scale, rounds) = recalibrate(&req, |r, done| eprint!("\rround {r}: trial {done}/{trials}      "))
+        .map_err(Failure::runtime)?;
+    eprintln!();
+    println!(
+        "{:>5} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7} {:>9} {:>9}",
+        "round", "scale", "factor", "next", "goals", "steps", "uncov", "valid_in", "incl_in"
+    );
+    for (i, r) in rounds.iter().enumerate() {
+        let c = &r.calibration;
+        println!(
+            "{:>5} {:>8.3} {:>8.3} {:>8.3} {:>6} {:>7} {:>7} {:>8.1}% {:>9.4}",
+            i + 1,
+            r.scale_in,
+            r.factor,
+            r.scale_out,
+            format!("{}/{}", r.goals, r.trials),
+            c.samples,
+            c.uncoverable,
+            100.0 * c.valid_before,
+            c.inclusion_before
+        );
+    }
+    let settled = rounds.last().is_some_and(|r| (r.factor - 1.0).abs() <= a.tolerance);
+    if !settled {
+        println!("note: the factor did not settle within {} in {} rounds", a.tolerance, a.rounds);
+    }
+    if a.dry_run {
+        println!(
+            "covariance scale {scale:.3} (dry run: {} unchanged)",
+            persist::sidecar_path(&a.model).display()
+        );
+        return Ok(());
+    }
+    let calibration = json!({
+        "method": "split conformal on closed-loop trials driven by the model",
+        "scenario": a.scenario.as_str(),
+        "seeds": [a.seed, a.seed + a.trials as u64],
+        "point_quantile": a.quantile,
+        "epsilon": a.epsilon,
+        "settled": settled,
+        "rounds": rounds,
+        "before": { "cov_scale": info.cov_scale, "calibration": info.calibration },
+    });
+    let out = persist::ModelInfo { cov_scale: scale, calibration: Some(calibration), ..info };
+    persist::save_info(&out, &a.model).map_err(Failure::runtime)?;
+    println!("covariance scale {scale:.3}; wrote {}", persist::sidecar_path(&a.model).display());
+    Ok(())
+}

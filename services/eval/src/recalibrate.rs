@@ -1,0 +1,177 @@
+//! Closed-loop calibration of a model's covariance scale: the split-conformal rule of
+//! `gmipc_ipc::calibrate`, scored on trials the model itself drives instead of on the
+//! data-collection controller's steps. The oracle-driven calibration split sees the obstacles
+//! from the paths an oracle takes; the served model takes others (it keeps farther away, sees
+//! obstacles later, from other angles), so its coverage there is what matters.
+//!
+//! A larger scale changes the trajectories it was measured on, so the rule runs in rounds: drive
+//! at the current scale, score every step, multiply by the conformal factor, and repeat until the
+//! factor is within `tolerance` of 1 (a fixed point: the steps that chose the scale are the steps
+//! the scale produces).
+
+use std::ops::Range;
+use std::path::Path;
+
+use gmipc_ipc::calibrate::{Calibration, calibrate_with_floor};
+use gmipc_ipc::{Provider, ProviderKind};
+use gmipc_sim::{Scenario, Scene};
+use gpu_kernels::Compute;
+use serde::Serialize;
+use shared_types::config::{ComputePolicy, Config};
+use shared_types::{Component, Point2};
+
+/// Scores use V_t thinned evenly to at most this many samples per step.
+pub const MAX_SCORED_POINTS: usize = 1024;
+/// Closed-loop calibration seeds start here: apart from datagen's ranges (below 3,000,000 for
+/// the default bases) and from the evaluation seeds (9,000,000 on).
+pub const CLOSED_LOOP_BASE: u64 = 8_000_000;
+
+/// One round: the scale the trials ran at and what they asked for.
+#[derive(Debug, Clone, Serialize)]
+pub struct Round {
+    pub scale_in: f64,
+    pub factor: f64,
+    pub scale_out: f64,
+    pub goals: usize,
+    pub trials: usize,
+    pub calibration: Calibration,
+}
+
+/// A round shrinks the scale by at most this factor.
+pub const MIN_FACTOR: f64 = 0.5;
+
+/// What to calibrate and how.
+#[derive(Debug, Clone)]
+pub struct Request<'a> {
+    pub model: &'a Path,
+    pub scenario: Scenario,
+    pub seeds: Range<u64>,
+    pub config: &'a Config,
+    pub point_quantile: f64,
+    pub epsilon: f64,
+    pub max_rounds: usize,
+    /// Stop once the round's factor is within this of 1.
+    pub tolerance: f64,
+}
+
+/// d^2 / tau of `p` to the nearest of `components` (infinity without one).
+fn needed(components: &[Component], p: &Point2, tau: f64) -> f64 {
+    components
+        .iter()
+        .map(|c| {
+            let [xx, xy, yy] = c.cov.map(|v| v as f64);
+            let (dx, dy) = (p.x as f64 - c.mean[0] as f64, p.y as f64 - c.mean[1] as f64);
+            let det = xx * yy - xy * xy;
+            (yy * dx * dx - 2.0 * xy * dx * dy + xx * dy * dy) / det / tau
+        })
+        .filter(|d| d.is_finite() && *d >= 0.0)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Per step with a visible obstacle of the trials in `seeds`, driven by `provider()`: the scale
+/// each V_t sample needs relative to what was served. Also the number of trials that reached
+/// the goal.
+fn drive(
+    provider: &(impl Fn() -> Result<Provider, String> + Sync),
+    scenario: Scenario,
+    seeds: Range<u64>,
+    config: &Config,
+    tick: &(impl Fn() + Sync),
+) -> Result<(Vec<Vec<f64>>, usize), String> {
+    let tau = gmipc_planner::chi2_2(config.ipc.rho);
+    let (mut needs, mut goals) = (Vec::new(), 0);
+    for seed in seeds {
+        let compute = Compute::new(ComputePolicy::Cpu).map_err(|e| e.to_string())?;
+        let mut steps = Vec::new();
+        let trial = crate::runner::run_trial_with(
+            Scene::generate(scenario, seed),
+            config,
+            provider()?,
+            compute,
+            seed,
+            |_, u| u,
+            |_, s| {
+                if s.truth_points.is_empty() {
+                    return;
+                }
+                let active = s.mixture.active();
+                let stride = s.truth_points.len().div_ceil(MAX_SCORED_POINTS).max(1);
+                steps.push(s.truth_points.iter().step_by(stride).map(|p| needed(active, p, tau)).collect());
+            },
+        );
+        goals += usize::from(trial.result.success);
+        needs.extend(steps);
+        tick();
+    }
+    Ok((needs, goals))
+}
+
+/// Runs the rounds; `progress(round, trials_done)` after each trial. Returns the final scale and
+/// every round.
+pub fn recalibrate(
+    req: &Request<'_>,
+    progress: impl Fn(usize, usize) + Sync,
+) -> Result<(f64, Vec<Round>), String> {
+    let info = gmipc_ipc::persist::load_info(req.model)?;
+    if req.seeds.is_empty() {
+        return Err("closed-loop calibration needs at least one trial".into());
+    }
+    let mut scale = info.cov_scale;
+    let mut rounds = Vec::new();
+    for r in 0..req.max_rounds.max(1) {
+        let make = || {
+            Provider::new(ProviderKind::Model(req.model.to_path_buf()), req.config)
+                .map(|p| p.with_cov_scale(scale))
+        };
+        make()?;
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let tick = || progress(r + 1, done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+        let mid = req.seeds.start + (req.seeds.end - req.seeds.start) / 2;
+        let (a, b) = std::thread::scope(|s| {
+            let a = s.spawn(|| drive(&make, req.scenario, req.seeds.start..mid, req.config, &tick));
+            let b = drive(&make, req.scenario, mid..req.seeds.end, req.config, &tick);
+            (a.join().unwrap_or_else(|_| Err("a calibration thread panicked".into())), b)
+        });
+        let ((mut needs, ga), (nb, gb)) = (a?, b?);
+        needs.extend(nb);
+        // Unlike training's calibration, this one may shrink (the trials measured the served
+        // sets), by at most half a round so that one lucky round cannot collapse the sets.
+        let mut c = calibrate_with_floor(&needs, req.point_quantile, req.epsilon, MIN_FACTOR)?;
+        c.method = "split conformal on closed-loop trials driven by the model";
+        let factor = c.scale;
+        let round = Round {
+            scale_in: scale,
+            factor,
+            scale_out: scale * factor,
+            goals: ga + gb,
+            trials: req.seeds.clone().count(),
+            calibration: c,
+        };
+        scale = round.scale_out;
+        let settled = (factor - 1.0).abs() <= req.tolerance;
+        rounds.push(round);
+        if settled {
+            break;
+        }
+    }
+    Ok((scale, rounds))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_needed_scale_is_the_mahalanobis_ratio_to_the_nearest_component() {
+        let tau = 2.0;
+        let c = |x: f32, var: f32| Component { mean: [x, 0.0], cov: [var, 0.0, var], weight: 1.0 };
+        // 1 m from a unit-variance centre: d^2 = 1, needs 1 / tau; the far one needs more.
+        let p = Point2 { x: 1.0, y: 0.0 };
+        assert!((needed(&[c(0.0, 1.0), c(5.0, 1.0)], &p, tau) - 0.5).abs() < 1e-12);
+        // Variance 4 quarters d^2.
+        assert!((needed(&[c(0.0, 4.0)], &p, tau) - 0.125).abs() < 1e-12);
+        assert_eq!(needed(&[], &p, tau), f64::INFINITY);
+        // A degenerate component is skipped, not a NaN.
+        assert_eq!(needed(&[c(0.0, 0.0)], &p, tau), f64::INFINITY);
+    }
+}

@@ -1,0 +1,72 @@
+//! Every `gmipc bench` has a `--quick` form that writes its JSON and its PNG into `--out`:
+//! the commands docs/BENCHMARKS.md quotes keep working. The figures of a quick run are not
+//! measurements and nothing here asserts a speed.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn gmipc() -> PathBuf {
+    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("gmipc");
+    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
+    path
+}
+
+fn quick(bench: &str, extra: &[&str]) -> serde_json::Value {
+    let out = std::env::temp_dir().join(format!("gmipc-bench-{bench}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(gmipc())
+        .args(["bench", bench, "--quick", "--out", out.to_str().unwrap()])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "bench {bench}: {}", String::from_utf8_lossy(&o.stderr));
+    let png = std::fs::read(out.join(format!("{bench}.png"))).unwrap();
+    assert_eq!(&png[1..4], b"PNG", "{bench}.png");
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join(format!("{bench}.json"))).unwrap()).unwrap();
+    assert_eq!(doc["bench"], bench);
+    assert_eq!(doc["quick"], true);
+    let _ = std::fs::remove_dir_all(&out);
+    doc
+}
+
+fn positive(v: &serde_json::Value) -> bool {
+    v.as_f64().is_some_and(|x| x > 0.0 && x.is_finite())
+}
+
+#[test]
+fn stage_benches_report_quantiles() {
+    for b in ["camera", "perception"] {
+        let d = quick(b, &[]);
+        let q = &d["ms_per_frame"];
+        assert!(positive(&q["p50"]) && q["p50"].as_f64() <= q["p99"].as_f64(), "{b}: {d}");
+    }
+    let d = quick("planner", &[]);
+    let ks: Vec<u64> =
+        d["rows"].as_array().unwrap().iter().map(|r| r["ellipses"].as_u64().unwrap()).collect();
+    assert_eq!(ks, [1, 2, 7]);
+    assert!(d["rows"].as_array().unwrap().iter().all(|r| positive(&r["ms"]["p50"])));
+}
+
+#[test]
+fn kernel_and_train_benches_compare_what_they_say() {
+    let d = quick("kernels", &[]);
+    for k in ["adapter", "cpu_1_thread", "cpu_all_cores"] {
+        assert!(positive(&d["union_area_ms"][k][0]), "{k}: {d}");
+    }
+    let d = quick("train", &[]);
+    assert!(positive(&d["samples_per_s"]) && positive(&d["inference_ms"]["p50"]), "{d}");
+}
+
+#[test]
+fn transport_and_pipeline_benches_run_their_processes() {
+    let d = quick("transport", &[]);
+    let rows = d["rows"].as_array().unwrap();
+    // Three payloads over two transports, each with write, hop and read apart.
+    assert_eq!(rows.len(), 6);
+    assert!(rows.iter().all(|r| positive(&r["hop_us"][0]) && r["read_us"][0].as_f64().is_some()));
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/gm-ipc-mixed.safetensors");
+    let d = quick("pipeline", &["--model", model]);
+    assert!(positive(&d["ms"]["end_to_end"]["p50"]), "{d}");
+    assert!(d["copies_per_step"].as_array().unwrap().len() == 4);
+}
