@@ -53,6 +53,12 @@ pub fn run(a: Args) -> Result<(), Failure> {
     if !(a.tolerance >= 0.0) || a.rounds == 0 {
         return Err(Failure::input("--rounds must be at least 1 and --tolerance at least 0"));
     }
+    if !(a.epsilon > 0.0 && a.epsilon < 1.0) || !(0.0..=1.0).contains(&a.quantile) {
+        return Err(Failure::input(format!(
+            "--epsilon must be in (0, 1) and --quantile in [0, 1], got {} and {}",
+            a.epsilon, a.quantile
+        )));
+    }
     let req = Request {
         model: &a.model,
         scenario: a.scenario,

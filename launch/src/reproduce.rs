@@ -39,10 +39,15 @@ struct Sizes {
     epochs: usize,
     validity_trials: usize,
     nav_trials: usize,
+    /// `gmipc calibrate`: closed-loop trials per round, rounds at most, epsilon.
+    calibration: (usize, usize, &'static str),
 }
 
-const FULL: Sizes = Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50 };
-const QUICK: Sizes = Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1 };
+const FULL: Sizes =
+    Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50, calibration: (16, 2, "0.02") };
+// Two trials of a one-epoch model: epsilon 0.5 so that the chain runs, not a calibration.
+const QUICK: Sizes =
+    Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1, calibration: (2, 1, "0.5") };
 
 /// A model of the paper: (file stem, scenario its data comes from, K, extra train flags).
 pub fn models() -> Vec<(String, &'static str, usize, Vec<&'static str>)> {
@@ -94,6 +99,25 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
             }
             args.extend(flags.iter().copied());
             jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s}")]));
+            let (trials, rounds, epsilon) = sizes.calibration;
+            let (trials, rounds) = (trials.to_string(), rounds.to_string());
+            jobs.push(job(
+                format!("calibrate {name}"),
+                &[
+                    "calibrate",
+                    "--model",
+                    &file,
+                    "--scenario",
+                    s,
+                    "--trials",
+                    &trials,
+                    "--rounds",
+                    &rounds,
+                    "--epsilon",
+                    epsilon,
+                ],
+                vec![format!("train {name}")],
+            ));
         }
     }
     let seed = EVALUATION_BASE.to_string();
@@ -101,7 +125,7 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
         let file = format!("{md}/{name}.safetensors");
         let dir = format!("{out}/eval/{name}");
         let n = sizes.validity_trials.to_string();
-        let after = if a.models.is_none() { vec![format!("train {name}")] } else { vec![] };
+        let after = if a.models.is_none() { vec![format!("calibrate {name}")] } else { vec![] };
         jobs.push(job(
             format!("validity {name}"),
             &[
@@ -150,7 +174,7 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
             let name = format!("{m}-{s}");
             let file = format!("{md}/{name}.safetensors");
             let dir = format!("{out}/figures/run-{name}");
-            let after = if a.models.is_none() { vec![format!("train {name}")] } else { vec![] };
+            let after = if a.models.is_none() { vec![format!("calibrate {name}")] } else { vec![] };
             jobs.push(job(
                 format!("figure {name}"),
                 &["run", "--scenario", s, "--seed", &seed, "--ipc", &file, "--out", &dir],
