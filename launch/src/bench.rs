@@ -358,7 +358,12 @@ fn train_bench(mut args: TrainBenchArgs) -> Result<(), Failure> {
         return Err(Failure::input("--steps must be at least 1 and --components 1..=8"));
     }
     let opts = TrainOptions { components: args.components, ..TrainOptions::default() };
-    let arch = Architecture { components: args.components, grid: 128, fusion: 256 };
+    let arch = Architecture {
+        components: args.components,
+        grid: 128,
+        fusion: 256,
+        max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
+    };
     let split = synthetic_split(64, 128);
     let plain = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;
     let device = plain.clone().autodiff();

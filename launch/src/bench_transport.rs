@@ -31,6 +31,11 @@ pub struct TransportArgs {
     /// 30 messages per size: a check that it works, not a measurement.
     #[arg(long)]
     quick: bool,
+    /// Start message k at k x PERIOD microseconds (0: each as soon as the last reply came).
+    /// With a period the receiver sleeps equally long before every payload size, so the hops
+    /// compare the transport, not how deeply the receiver's core went idle meanwhile.
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    period_us: u64,
     /// Directory for transport.json and transport.png.
     #[arg(long, value_name = "DIR", default_value = "out/bench-transport")]
     out: PathBuf,
@@ -126,7 +131,15 @@ fn split(t0: u64, written: u64, pong: &BenchPong) -> [f64; 3] {
     ]
 }
 
-fn over_ipc(words: usize, count: usize) -> Result<Times, Failure> {
+/// Sleeps until message `seq` is due (no-op without a period).
+fn pace(start: std::time::Instant, period: Duration, seq: u64) {
+    if !period.is_zero() {
+        let due = start + period * seq as u32;
+        std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+    }
+}
+
+fn over_ipc(words: usize, count: usize, period: Duration) -> Result<Times, Failure> {
     let run_id = format!("bench-{}-{words}", std::process::id());
     let bus = Bus::open(&run_id, "bench").map_err(err)?;
     let pings = SlicePublisher::<BenchPing, u64>::new(&bus, "bench/ping", words).map_err(err)?;
@@ -140,7 +153,9 @@ fn over_ipc(words: usize, count: usize) -> Result<Times, Failure> {
         return Err(err(format!("benchmark peer did not start ({line:?})")));
     }
     let mut times = Vec::with_capacity(count);
+    let start = std::time::Instant::now();
     for seq in 0..count as u64 {
+        pace(start, period, seq);
         let t0 = monotonic_ns();
         let mut written = 0;
         pings
@@ -162,7 +177,7 @@ fn over_ipc(words: usize, count: usize) -> Result<Times, Failure> {
     Ok(times)
 }
 
-fn over_socket(words: usize, count: usize) -> Result<Times, Failure> {
+fn over_socket(words: usize, count: usize, period: Duration) -> Result<Times, Failure> {
     let path = std::env::temp_dir().join(format!("gmipc-bench-{}-{words}.sock", std::process::id()));
     let _ = std::fs::remove_file(&path);
     let listener = UnixListener::bind(&path).map_err(|e| err(format!("bind {}: {e}", path.display())))?;
@@ -170,7 +185,9 @@ fn over_socket(words: usize, count: usize) -> Result<Times, Failure> {
     let (mut s, _) = listener.accept().map_err(err)?;
     let mut buf = vec![0u64; words];
     let mut times = Vec::with_capacity(count);
+    let start = std::time::Instant::now();
     for seq in 0..count as u64 {
+        pace(start, period, seq);
         let t0 = monotonic_ns();
         for (k, w) in buf.iter_mut().enumerate() {
             *w = bench_word(seq, k);
@@ -200,8 +217,11 @@ fn stats(t: &Times, c: usize) -> [f64; 2] {
 pub fn transport(a: TransportArgs) -> Result<(), Failure> {
     let timed = if a.quick { 30 } else { a.messages.max(1) };
     let warm = 10;
+    let period = Duration::from_micros(a.period_us);
+    let pacing =
+        if a.period_us == 0 { "back to back".to_owned() } else { format!("one every {} us", a.period_us) };
     println!(
-        "one hop between two processes; {timed} messages per row (after {warm} warm-up); microseconds, p50 / p99"
+        "one hop between two processes; {timed} messages per row (after {warm} warm-up), {pacing}; microseconds, p50 / p99"
     );
     println!(
         "{:<10} {:<10} {:>18} {:>18} {:>18} {:>18}",
@@ -211,9 +231,9 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
     for words in SIZES {
         for via in ["iceoryx2", "uds"] {
             let all = if via == "iceoryx2" {
-                over_ipc(words, timed + warm)?
+                over_ipc(words, timed + warm, period)?
             } else {
-                over_socket(words, timed + warm)?
+                over_socket(words, timed + warm, period)?
             };
             let t: Times = all[warm..].to_vec();
             let s: Vec<[f64; 2]> = (0..4).map(|c| stats(&t, c)).collect();
@@ -246,7 +266,7 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
     let speedup = get(big, "uds", "hop_plus_read_us") / get(big, "iceoryx2", "hop_plus_read_us");
     println!("iceoryx2 hop at 4 MiB / at 1 KiB: {flat:.2}x (target <= 1.5x)");
     println!("4 MiB hop + read, socket / iceoryx2: {speedup:.1}x (target >= 3x)");
-    let doc = json!({ "bench": "transport", "quick": a.quick, "rows": rows, "hop_4mib_over_1kib": flat,
+    let doc = json!({ "bench": "transport", "quick": a.quick, "period_us": a.period_us, "rows": rows, "hop_4mib_over_1kib": flat,
         "hop_plus_read_4mib_socket_over_iceoryx2": speedup, "units": "microseconds [p50, p99]" });
     crate::bench::write_outputs(&a.out, "transport", &doc, &plot(&rows))
 }

@@ -85,6 +85,10 @@ pub struct TrainArgs {
     /// of that name).
     #[arg(long, default_value = "flex")]
     backend: String,
+    /// Largest trace of a component's covariance (m^2) the network can output (before
+    /// calibration scales it): 2.88 = 1.2 m standard deviation per axis.
+    #[arg(long, default_value_t = gmipc_ipc::model::DEFAULT_MAX_TRACE, value_name = "M2")]
+    max_trace: f64,
     /// Serve the network's covariances as trained (scale 1).
     #[arg(long)]
     no_calibration: bool,
@@ -266,7 +270,18 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         smoothing: args.smoothing.unwrap_or(TrainOptions::default().smoothing),
         ..TrainOptions::default()
     };
-    let arch = Architecture { components: args.components, grid: train_split.width, fusion: 256 };
+    if !(args.max_trace > 0.0 && args.max_trace.is_finite()) {
+        return Err(Failure::input(format!(
+            "--max-trace must be a positive number of m^2, got {}",
+            args.max_trace
+        )));
+    }
+    let arch = Architecture {
+        components: args.components,
+        grid: train_split.width,
+        fusion: 256,
+        max_trace: args.max_trace,
+    };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;

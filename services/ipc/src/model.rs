@@ -34,9 +34,13 @@ const CHANNELS: [usize; 4] = [8, 16, 32, 32];
 const STATE_HIDDEN: usize = 32;
 /// Largest offset of a mean from its soft-argmax (m).
 const MEAN_OFFSET: f64 = 0.5;
-/// Largest trace of a component's covariance (m^2): 1.2 m standard deviation per axis, a 95 %
-/// semi-axis of about 2.9 m, enough for the largest sofa wing.
-const MAX_TRACE: f64 = 2.0 * 1.2 * 1.2;
+/// Largest trace of a component's covariance (m^2) unless the architecture says otherwise:
+/// 1.2 m standard deviation per axis, a 95 % semi-axis of about 2.9 m.
+pub const DEFAULT_MAX_TRACE: f64 = 2.0 * 1.2 * 1.2;
+
+fn default_max_trace() -> f64 {
+    DEFAULT_MAX_TRACE
+}
 /// Added to the attention logits of empty cells: e^-50 of the attention's mass.
 const OFF_MAP_LOGIT: f64 = 50.0;
 
@@ -47,6 +51,10 @@ pub struct Architecture {
     /// Grid cells per side (a multiple of 16).
     pub grid: usize,
     pub fusion: usize,
+    /// Largest trace of a component's covariance before calibration (m^2); files without it
+    /// were trained with DEFAULT_MAX_TRACE.
+    #[serde(default = "default_max_trace")]
+    pub max_trace: f64,
 }
 
 #[derive(Module, Debug)]
@@ -64,6 +72,7 @@ pub struct GmIpc {
     weight_head: Linear,
     relu: Relu,
     components: usize,
+    max_trace: f64,
 }
 
 fn conv(i: usize, o: usize, device: &Device) -> Conv2d {
@@ -94,6 +103,7 @@ impl GmIpc {
             weight_head: LinearConfig::new(arch.fusion, k).init(device),
             relu: Relu::new(),
             components: k,
+            max_trace: arch.max_trace,
         }
     }
 
@@ -137,10 +147,11 @@ impl GmIpc {
         let xx = l11.clone().powi_scalar(2) + RIDGE + m(0);
         let xy = l11 * l21.clone() + m(1);
         let yy = l21.powi_scalar(2) + l22.powi_scalar(2) + RIDGE + m(2);
-        // Every Sigma is scaled down to trace <= MAX_TRACE: no component can grow over the arena
+        // Every Sigma is scaled down to trace <= max_trace: no component can grow over the arena
         // to buy inclusion (the local minimum training otherwise fell into).
         let trace = xx.clone() + yy.clone();
-        let shrink = trace.clamp_min(MAX_TRACE).recip().mul_scalar(MAX_TRACE);
+        let cap = self.max_trace;
+        let shrink = trace.clamp_min(cap).recip().mul_scalar(cap);
         let covs = Tensor::cat(vec![xx, xy, yy], 2) * shrink;
         let weights = sigmoid(self.weight_head.forward(f)).clamp(1e-6, 1.0);
         MixtureTensors { means, covs, weights }

@@ -77,6 +77,7 @@ pub fn load_info(weights: &Path) -> Result<ModelInfo, String> {
         || a.grid == 0
         || a.grid % 16 != 0
         || a.fusion == 0
+        || !(a.max_trace > 0.0 && a.max_trace.is_finite())
     {
         return Err(format!("{}: architecture {a:?} is not one this gmipc builds", side.display()));
     }

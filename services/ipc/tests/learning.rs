@@ -58,7 +58,7 @@ fn opts() -> TrainOptions {
 }
 
 fn arch() -> Architecture {
-    Architecture { components: 2, grid: GRID, fusion: 32 }
+    Architecture { components: 2, grid: GRID, fusion: 32, max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE }
 }
 
 #[test]
@@ -146,4 +146,34 @@ fn corrupt_and_foreign_model_files_are_clear_errors() {
     assert!(persist::load(&path, &device).unwrap_err().contains("sidecar"));
     std::fs::remove_file(persist::sidecar_path(&path)).unwrap();
     assert!(persist::load(&path, &device).unwrap_err().contains("sidecar"));
+}
+
+#[test]
+fn no_covariance_exceeds_the_architectures_trace_cap() {
+    let device = Device::flex();
+    device.seed(5);
+    let data = split(3, 0.3);
+    for cap in [0.05, 0.72] {
+        let model = GmIpc::new(&Architecture { max_trace: cap, ..arch() }, &device);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let b = batch(&data, &[0, 1, 2], &opts(), &mut rng, &device);
+        let covs = model.forward(b.maps, b.states).covs.into_data().try_into_vec_as::<f64>().unwrap();
+        let traces: Vec<f64> = covs.chunks(3).map(|c| c[0] + c[2]).collect();
+        assert!(traces.iter().all(|&t| t > 0.0 && t <= cap * (1.0 + 1e-5)), "cap {cap}: {traces:?}");
+    }
+}
+
+#[test]
+fn a_sidecar_without_max_trace_reads_as_the_default_cap() {
+    let d = dir("old-sidecar");
+    let path = d.join("m.safetensors");
+    let device = Device::flex();
+    persist::save(&GmIpc::new(&arch(), &device), &info(), &path).unwrap();
+    let side = persist::sidecar_path(&path);
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&side).unwrap()).unwrap();
+    v["architecture"].as_object_mut().unwrap().remove("max_trace");
+    std::fs::write(&side, serde_json::to_vec(&v).unwrap()).unwrap();
+    let (_, info) = persist::load(&path, &device).unwrap();
+    assert_eq!(info.architecture.max_trace, gmipc_ipc::model::DEFAULT_MAX_TRACE);
+    let _ = std::fs::remove_dir_all(d);
 }
