@@ -44,7 +44,7 @@ struct Sizes {
 }
 
 const FULL: Sizes =
-    Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50, calibration: (16, 2, "0.02") };
+    Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50, calibration: (10, 2, "0.02") };
 // Two trials of a one-epoch model: epsilon 0.5 so that the chain runs, not a calibration.
 const QUICK: Sizes =
     Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1, calibration: (2, 1, "0.5") };
