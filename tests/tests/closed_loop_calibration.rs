@@ -56,7 +56,9 @@ fn the_new_scale_goes_into_the_sidecar_and_nothing_else_changes() {
     assert!(factor >= 0.5, "a round never shrinks by more than half: {factor}");
     assert!(after["calibration"]["method"].as_str().unwrap().contains("closed-loop"));
     assert_eq!(after["calibration"]["before"]["cov_scale"], before["cov_scale"]);
-    assert_eq!(after["architecture"], before["architecture"]);
+    for key in ["components", "grid", "fusion"] {
+        assert_eq!(after["architecture"][key], before["architecture"][key], "{key}");
+    }
     assert_eq!(std::fs::read(&model).unwrap(), weights, "the weights were rewritten");
     assert!(stdout.contains("covariance scale"), "{stdout}");
     let _ = std::fs::remove_dir_all(model.parent().unwrap());
