@@ -109,7 +109,7 @@ fn spawn_peer(run_id: &str, via: &str, count: usize) -> Result<Child, Failure> {
 }
 
 /// Per message: (write, hop, read) in microseconds.
-type Times = Vec<[f64; 3]>;
+type Times = Vec<[f64; 6]>;
 
 fn check(pong: &BenchPong, seq: u64, words: usize) -> Result<(), Failure> {
     let expected = (0..words).fold(0u64, |a, k| a.wrapping_add(bench_word(seq, k)));
@@ -122,12 +122,19 @@ fn check(pong: &BenchPong, seq: u64, words: usize) -> Result<(), Failure> {
     Ok(())
 }
 
-/// (write, hop, read) of one message, microseconds.
-fn split(t0: u64, written: u64, pong: &BenchPong) -> [f64; 3] {
+/// (write, hop, read, then the hop split into hand-over, wake-up signal and wake-up) of one
+/// message, microseconds. `sent` and `notified` are the producer's clock after handing the
+/// payload over (iceoryx2: the sample; socket: the bytes into the kernel) and after signalling
+/// (iceoryx2's event; the socket has none, so notified = sent).
+fn split(t0: u64, written: u64, sent: u64, notified: u64, pong: &BenchPong) -> [f64; 6] {
+    let us = |a: u64, b: u64| b.saturating_sub(a) as f64 / 1e3;
     [
-        (written - t0) as f64 / 1e3,
-        pong.received_ns.saturating_sub(written) as f64 / 1e3,
-        (pong.read_ns - pong.received_ns) as f64 / 1e3,
+        us(t0, written),
+        us(written, pong.received_ns),
+        us(pong.received_ns, pong.read_ns),
+        us(written, sent),
+        us(sent, notified),
+        us(notified, pong.received_ns),
     ]
 }
 
@@ -158,7 +165,7 @@ fn over_ipc(words: usize, count: usize, period: Duration) -> Result<Times, Failu
         pace(start, period, seq);
         let t0 = monotonic_ns();
         let mut written = 0;
-        pings
+        let stamps = pings
             .send_from_fn_stamped(
                 words,
                 |h| *h = BenchPing { seq, words: words as u64, ..Default::default() },
@@ -171,7 +178,7 @@ fn over_ipc(words: usize, count: usize, period: Duration) -> Result<Times, Failu
             .map_err(err)?;
         let pong = *pongs.recv(WAIT).map_err(err)?;
         check(&pong, seq, words)?;
-        times.push(split(t0, written, &pong));
+        times.push(split(t0, written, stamps.sent_ns, stamps.notified_ns, &pong));
     }
     child.wait().map_err(err)?;
     Ok(times)
@@ -196,20 +203,22 @@ fn over_socket(words: usize, count: usize, period: Duration) -> Result<Times, Fa
         let head = BenchPing { seq, written_ns: written, words: words as u64, _reserved: 0 };
         s.write_all(bytemuck::bytes_of(&head)).map_err(err)?;
         s.write_all(bytemuck::cast_slice(&buf)).map_err(err)?;
+        let sent = monotonic_ns();
         let mut back = [0u8; 32];
         s.read_exact(&mut back).map_err(err)?;
         let pong: BenchPong = bytemuck::pod_read_unaligned(&back);
         check(&pong, seq, words)?;
-        times.push(split(t0, written, &pong));
+        times.push(split(t0, written, sent, sent, &pong));
     }
     child.wait().map_err(err)?;
     let _ = std::fs::remove_file(&path);
     Ok(times)
 }
 
-/// p50 and p99 of column `c` (or of hop + read for c = 3).
+/// p50 and p99 of column `c` of `split` (or of hop + read for c = HOP_PLUS_READ).
+const HOP_PLUS_READ: usize = 6;
 fn stats(t: &Times, c: usize) -> [f64; 2] {
-    let mut v: Vec<f64> = t.iter().map(|r| if c == 3 { r[1] + r[2] } else { r[c] }).collect();
+    let mut v: Vec<f64> = t.iter().map(|r| if c == HOP_PLUS_READ { r[1] + r[2] } else { r[c] }).collect();
     let [p50, _, p99, _] = percentiles(&mut v);
     [p50, p99]
 }
@@ -227,7 +236,7 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
         "{:<10} {:<10} {:>18} {:>18} {:>18} {:>18}",
         "payload", "transport", "write", "hop", "read", "hop + read"
     );
-    let mut rows = Vec::new();
+    let (mut rows, mut splits) = (Vec::new(), Vec::new());
     for words in SIZES {
         for via in ["iceoryx2", "uds"] {
             let all = if via == "iceoryx2" {
@@ -236,7 +245,8 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
                 over_socket(words, timed + warm, period)?
             };
             let t: Times = all[warm..].to_vec();
-            let s: Vec<[f64; 2]> = (0..4).map(|c| stats(&t, c)).collect();
+            let s: Vec<[f64; 2]> = [0, 1, 2, HOP_PLUS_READ].iter().map(|&c| stats(&t, c)).collect();
+            let parts: Vec<[f64; 2]> = (3..6).map(|c| stats(&t, c)).collect();
             let kib = words * 8 / 1024;
             println!(
                 "{:<10} {:<10} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1}",
@@ -252,8 +262,19 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
                 s[3][1]
             );
             rows.push(json!({ "bytes": words * 8, "transport": via, "messages": timed,
-                "write_us": s[0], "hop_us": s[1], "read_us": s[2], "hop_plus_read_us": s[3] }));
+                "write_us": s[0], "hop_us": s[1], "read_us": s[2], "hop_plus_read_us": s[3],
+                "hop_split_us": { "hand_over": parts[0], "signal": parts[1], "wake_up": parts[2] } }));
+            splits.push((format!("{kib} KiB"), via, parts));
         }
+    }
+    println!(
+        "the hop split, p50 / p99 us: hand-over (sample send; socket: bytes into the kernel), wake-up signal (event; socket: none), wake-up to receipt"
+    );
+    for (size, via, p) in &splits {
+        println!(
+            "{size:<10} {via:<10} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1} {:>8.1} / {:>7.1}",
+            p[0][0], p[0][1], p[1][0], p[1][1], p[2][0], p[2][1]
+        );
     }
     let get = |bytes: usize, via: &str, key: &str| {
         rows.iter()

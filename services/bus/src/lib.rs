@@ -15,4 +15,4 @@ mod wake;
 pub use error::BusError;
 pub use node::{Bus, Cleanup};
 pub use pubsub::{Publisher, Received, Subscriber};
-pub use slice::{ReceivedSlice, SlicePublisher, SliceSubscriber, SlotWriter};
+pub use slice::{ReceivedSlice, SendStamps, SlicePublisher, SliceSubscriber, SlotWriter};

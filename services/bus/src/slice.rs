@@ -90,20 +90,25 @@ impl<H: Header, T: Item> SlicePublisher<H, T> {
     }
 
     /// `send_from_fn`, with `stamp` seeing the header once the items are written, just before
-    /// the send (for timestamps that must exclude the producer's own write).
+    /// the send (for timestamps that must exclude the producer's own write). Returns when the
+    /// sample was handed over and when the wake-up event was signalled (CLOCK_MONOTONIC ns), so
+    /// a benchmark can split the hop.
     pub fn send_from_fn_stamped(
         &self,
         len: usize,
         header: impl FnOnce(&mut H),
         item: impl FnMut(usize) -> T,
         stamp: impl FnOnce(&mut H),
-    ) -> Result<(), BusError> {
+    ) -> Result<SendStamps, BusError> {
         self.check_len(len)?;
         let mut sample = self.port.loan_slice_uninit(len).map_err(|e| BusError::transfer(&self.topic, e))?;
         header(sample.user_header_mut());
         let mut sample = sample.write_from_fn(item);
         stamp(sample.user_header_mut());
-        self.finish(sample)
+        sample.send().map_err(|e| BusError::transfer(&self.topic, e))?;
+        let sent_ns = shared_types::monotonic_ns();
+        self.wake.notify().map_err(|e| BusError::transfer(&self.topic, e))?;
+        Ok(SendStamps { sent_ns, notified_ns: shared_types::monotonic_ns() })
     }
 
     /// Sends a copy of `items`.
@@ -156,6 +161,13 @@ impl<H: Header, T: Item> SlicePublisher<H, T> {
         self.wake.notify().map_err(|e| BusError::transfer(&self.topic, e))?;
         Ok(())
     }
+}
+
+/// When `send_from_fn_stamped` handed its sample over and signalled the wake-up event.
+#[derive(Debug, Clone, Copy)]
+pub struct SendStamps {
+    pub sent_ns: u64,
+    pub notified_ns: u64,
 }
 
 /// Appends items to a loaned slice, front to back; pushes past its end are refused.
