@@ -9,24 +9,40 @@ pub fn inclusion_rate(components: &[Component], points: &[Point2], tau: f64) -> 
     if points.is_empty() {
         return 1.0;
     }
-    let inv: Vec<([f64; 2], [f64; 3])> = components
-        .iter()
-        .map(|c| {
-            let [xx, xy, yy] = c.cov.map(|v| v as f64);
-            let det = xx * yy - xy * xy;
-            (c.mean.map(|v| v as f64), [yy / det, -xy / det, xx / det])
-        })
-        .collect();
-    let inside = points
-        .iter()
-        .filter(|p| {
-            inv.iter().any(|(m, i)| {
-                let (dx, dy) = (p.x as f64 - m[0], p.y as f64 - m[1]);
-                i[0] * dx * dx + 2.0 * i[1] * dx * dy + i[2] * dy * dy <= tau
-            })
-        })
-        .count();
+    let prec = Precisions::new(components);
+    let inside = points.iter().filter(|p| prec.nearest_d2(p) <= tau).count();
     inside as f64 / points.len() as f64
+}
+
+/// The components' inverse covariances, computed once for many points.
+pub struct Precisions(Vec<([f64; 2], [f64; 3])>);
+
+impl Precisions {
+    pub fn new(components: &[Component]) -> Self {
+        Self(
+            components
+                .iter()
+                .map(|c| {
+                    let [xx, xy, yy] = c.cov.map(|v| v as f64);
+                    let det = xx * yy - xy * xy;
+                    (c.mean.map(|v| v as f64), [yy / det, -xy / det, xx / det])
+                })
+                .collect(),
+        )
+    }
+
+    /// The smallest squared Mahalanobis distance of `p` to a component (infinity without a
+    /// component; a degenerate one, whose distance is not a number, is skipped).
+    pub fn nearest_d2(&self, p: &Point2) -> f64 {
+        self.0
+            .iter()
+            .map(|(m, i)| {
+                let (dx, dy) = (p.x as f64 - m[0], p.y as f64 - m[1]);
+                i[0] * dx * dx + 2.0 * i[1] * dx * dy + i[2] * dy * dy
+            })
+            .filter(|d| !d.is_nan())
+            .fold(f64::INFINITY, f64::min)
+    }
 }
 
 /// 95 % Wilson score interval of `successes` out of `n`.

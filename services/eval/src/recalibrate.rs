@@ -17,8 +17,10 @@ use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
 use serde::Serialize;
+use shared_types::Point2;
 use shared_types::config::{ComputePolicy, Config};
-use shared_types::{Component, Point2};
+
+use crate::metrics::Precisions;
 
 /// Scores use V_t thinned evenly to at most this many samples per step.
 pub const MAX_SCORED_POINTS: usize = 1024;
@@ -54,18 +56,10 @@ pub struct Request<'a> {
     pub tolerance: f64,
 }
 
-/// d^2 / tau of `p` to the nearest of `components` (infinity without one).
-fn needed(components: &[Component], p: &Point2, tau: f64) -> f64 {
-    components
-        .iter()
-        .map(|c| {
-            let [xx, xy, yy] = c.cov.map(|v| v as f64);
-            let (dx, dy) = (p.x as f64 - c.mean[0] as f64, p.y as f64 - c.mean[1] as f64);
-            let det = xx * yy - xy * xy;
-            (yy * dx * dx - 2.0 * xy * dx * dy + xx * dy * dy) / det / tau
-        })
-        .filter(|d| d.is_finite() && *d >= 0.0)
-        .fold(f64::INFINITY, f64::min)
+/// d^2 / tau of `p` to the nearest component (infinity without one).
+fn needed(prec: &Precisions, p: &Point2, tau: f64) -> f64 {
+    let d = prec.nearest_d2(p);
+    if d >= 0.0 { d / tau } else { f64::INFINITY }
 }
 
 /// Per step with a visible obstacle of the trials in `seeds`, driven by `provider()`: the scale
@@ -94,9 +88,9 @@ fn drive(
                 if s.truth_points.is_empty() {
                     return;
                 }
-                let active = s.mixture.active();
+                let prec = Precisions::new(s.mixture.active());
                 let stride = s.truth_points.len().div_ceil(MAX_SCORED_POINTS).max(1);
-                steps.push(s.truth_points.iter().step_by(stride).map(|p| needed(active, p, tau)).collect());
+                steps.push(s.truth_points.iter().step_by(stride).map(|p| needed(&prec, p, tau)).collect());
             },
         );
         goals += usize::from(trial.result.success);
@@ -159,7 +153,13 @@ pub fn recalibrate(
 
 #[cfg(test)]
 mod tests {
+    use shared_types::Component;
+
     use super::*;
+
+    fn needed(cs: &[Component], p: &Point2, tau: f64) -> f64 {
+        super::needed(&Precisions::new(cs), p, tau)
+    }
 
     #[test]
     fn the_needed_scale_is_the_mahalanobis_ratio_to_the_nearest_component() {
