@@ -74,37 +74,13 @@ pub(crate) struct RasterPipeline {
 
 impl RasterPipeline {
     fn new(device: &wgpu::Device) -> Self {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("rasterize.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("shaders/rasterize.wgsl").into()),
-        });
-        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
-            count: None,
-        };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("rasterize"),
-            entries: &[
-                entry(0, wgpu::BufferBindingType::Uniform),
-                entry(1, wgpu::BufferBindingType::Storage { read_only: true }),
-                entry(2, wgpu::BufferBindingType::Storage { read_only: false }),
-            ],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("rasterize"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("rasterize"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        use wgpu::BufferBindingType as B;
+        let (pipeline, layout) = crate::gpu::compute_pipeline(
+            device,
+            "rasterize",
+            include_str!("shaders/rasterize.wgsl"),
+            &[B::Uniform, B::Storage { read_only: true }, B::Storage { read_only: false }],
+        );
         let params = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("rasterize params"),
             size: size_of::<Params>() as u64,

@@ -28,6 +28,17 @@ pub struct Args {
     /// Jobs run at once.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
+    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 10; the shipped
+    /// models were calibrated with 40, see models/README.md).
+    #[arg(long, value_name = "N")]
+    calibration_trials: Option<usize>,
+    /// Rounds at most of each `gmipc calibrate` (default 2).
+    #[arg(long, value_name = "N")]
+    calibration_rounds: Option<usize>,
+    /// Epsilon of each `gmipc calibrate`: a new step should be valid with probability at
+    /// least 1 - EPSILON (default 0.02).
+    #[arg(long, value_name = "EPSILON")]
+    calibration_epsilon: Option<f64>,
 }
 
 pub const SCENARIOS: [&str; 4] = ["chair", "sofa", "multi-sofa", "mixed"];
@@ -40,14 +51,14 @@ struct Sizes {
     validity_trials: usize,
     nav_trials: usize,
     /// `gmipc calibrate`: closed-loop trials per round, rounds at most, epsilon.
-    calibration: (usize, usize, &'static str),
+    calibration: (usize, usize, f64),
 }
 
 const FULL: Sizes =
-    Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50, calibration: (10, 2, "0.02") };
+    Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50, calibration: (10, 2, 0.02) };
 // Two trials of a one-epoch model: epsilon 0.5 so that the chain runs, not a calibration.
 const QUICK: Sizes =
-    Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1, calibration: (2, 1, "0.5") };
+    Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1, calibration: (2, 1, 0.5) };
 
 /// A model of the paper: (file stem, scenario its data comes from, K, extra train flags).
 pub fn models() -> Vec<(String, &'static str, usize, Vec<&'static str>)> {
@@ -100,7 +111,11 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
             args.extend(flags.iter().copied());
             jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s}")]));
             let (trials, rounds, epsilon) = sizes.calibration;
-            let (trials, rounds) = (trials.to_string(), rounds.to_string());
+            let (trials, rounds, epsilon) = (
+                a.calibration_trials.unwrap_or(trials).to_string(),
+                a.calibration_rounds.unwrap_or(rounds).to_string(),
+                a.calibration_epsilon.unwrap_or(epsilon).to_string(),
+            );
             jobs.push(job(
                 format!("calibrate {name}"),
                 &[
@@ -114,57 +129,38 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
                     "--rounds",
                     &rounds,
                     "--epsilon",
-                    epsilon,
+                    &epsilon,
                 ],
                 vec![format!("train {name}")],
             ));
         }
     }
     let seed = EVALUATION_BASE.to_string();
-    for (name, s, _, _) in models() {
-        let file = format!("{md}/{name}.safetensors");
-        let dir = format!("{out}/eval/{name}");
-        let n = sizes.validity_trials.to_string();
+    // `gmipc eval KIND [EXTRA]` of one model on its scenario's held-out seeds.
+    let eval = |kind: &str, extra: &[&str], name: &str, scenario: &str, trials: usize| {
+        let (file, dir, n) =
+            (format!("{md}/{name}.safetensors"), format!("{out}/eval/{name}"), trials.to_string());
         let after = if a.models.is_none() { vec![format!("calibrate {name}")] } else { vec![] };
-        jobs.push(job(
-            format!("validity {name}"),
-            &[
-                "eval",
-                "validity",
-                "--with-confidence",
-                "--model",
-                &file,
-                "--scenario",
-                s,
-                "--trials",
-                &n,
-                "--seed",
-                &seed,
-                "--out",
-                &dir,
-            ],
-            after.clone(),
-        ));
+        let mut args = vec!["eval", kind];
+        args.extend_from_slice(extra);
+        args.extend([
+            "--model",
+            &file,
+            "--scenario",
+            scenario,
+            "--trials",
+            &n,
+            "--seed",
+            &seed,
+            "--out",
+            &dir,
+        ]);
+        job(format!("{kind} {name}"), &args, after)
+    };
+    for (name, s, _, _) in models() {
+        jobs.push(eval("validity", &["--with-confidence"], &name, s, sizes.validity_trials));
         if (s == "multi-sofa" || s == "mixed") && !name.contains("no-") {
-            let n = sizes.nav_trials.to_string();
-            jobs.push(job(
-                format!("nav {name}"),
-                &[
-                    "eval",
-                    "nav",
-                    "--model",
-                    &file,
-                    "--scenario",
-                    s,
-                    "--trials",
-                    &n,
-                    "--seed",
-                    &seed,
-                    "--out",
-                    &dir,
-                ],
-                after,
-            ));
+            jobs.push(eval("nav", &[], &name, s, sizes.nav_trials));
         }
     }
     // Figs. 3-5: one evaluation scene per multi-object scenario, GM-IPC against the baselines,
@@ -201,6 +197,17 @@ fn spawn(exe: &Path, j: &Job, logs: &Path) -> Result<Child, Failure> {
 
 pub fn run(a: Args) -> Result<(), Failure> {
     let sizes = if a.quick { &QUICK } else { &FULL };
+    if a.calibration_trials == Some(0) || a.calibration_rounds == Some(0) {
+        return Err(Failure::input("--calibration-trials and --calibration-rounds must be at least 1"));
+    }
+    if let Some(e) = a.calibration_epsilon.filter(|e| !(*e > 0.0 && *e < 1.0)) {
+        return Err(Failure::input(format!("--calibration-epsilon must lie in (0, 1), got {e}")));
+    }
+    if a.models.is_some()
+        && (a.calibration_trials.or(a.calibration_rounds).is_some() || a.calibration_epsilon.is_some())
+    {
+        return Err(Failure::input("--calibration-* apply to models reproduce trains, not to --models"));
+    }
     let models_dir = a.models.clone().unwrap_or_else(|| a.out.join("models"));
     if let Some(m) = &a.models {
         for (name, ..) in models() {

@@ -189,6 +189,11 @@ pub struct PerceptionConfig {
     /// obstacles line up): a detection missed for a few frames stays in the map. 1 gives the
     /// paper's per-frame map.
     pub memory_frames: u32,
+    /// Beyond that, a cell in the y-hat of at least two of the last this many frames stays: an
+    /// obstacle out of view for a while is still there when it comes back (and may be missed
+    /// then), while a false box (one frame, a new place each time) leaves after
+    /// `memory_frames`. At most `memory_frames` turns it off.
+    pub confirmed_frames: u32,
 }
 
 impl Default for PerceptionConfig {
@@ -210,6 +215,7 @@ impl Default for PerceptionConfig {
             jitter_yaw_deg: 4.0,
             false_box_rate: 0.05,
             memory_frames: 5,
+            confirmed_frames: 50,
         }
     }
 }
@@ -443,6 +449,7 @@ impl Config {
         in_range("perception.jitter_size", e.jitter_size, 0.0, 1.0)?;
         in_range("perception.jitter_yaw_deg", e.jitter_yaw_deg, 0.0, 180.0)?;
         in_range_u("perception.memory_frames", e.memory_frames as u64, 1, 50)?;
+        in_range_u("perception.confirmed_frames", e.confirmed_frames as u64, 0, 100_000)?;
 
         let p = &self.planner;
         in_range_u("planner.horizon", p.horizon as u64, 1, 200)?;

@@ -2,14 +2,10 @@
 //! the commands docs/BENCHMARKS.md quotes keep working. The figures of a quick run are not
 //! measurements and nothing here asserts a speed.
 
-use std::path::PathBuf;
 use std::process::Command;
 
-fn gmipc() -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("gmipc");
-    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
-    path
-}
+mod common;
+use common::gmipc;
 
 fn quick(bench: &str, extra: &[&str]) -> serde_json::Value {
     let out = std::env::temp_dir().join(format!("gmipc-bench-{bench}-{}", std::process::id()));

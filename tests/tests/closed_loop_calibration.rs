@@ -5,11 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn gmipc() -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("gmipc");
-    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
-    path
-}
+mod common;
+use common::gmipc;
 
 /// A copy of the shipped chair model in a scratch directory.
 fn chair_copy(tag: &str) -> PathBuf {

@@ -7,11 +7,8 @@ use std::process::Command;
 use gmipc_ipc::model::{Architecture, GmIpc};
 use gmipc_ipc::persist::{self, ModelInfo};
 
-fn gmipc() -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("gmipc");
-    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
-    path
-}
+mod common;
+use common::gmipc;
 
 fn model_file(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gmipc-serve-{tag}-{}", std::process::id()));

@@ -12,21 +12,8 @@ use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
 use shared_types::config::{ComputePolicy, Config};
 
-/// A binary of this workspace: gmipc, the stages and the test stand-ins all land in the same
-/// target directory (launch/test.sh builds them all with the workspace).
-fn bin(name: &str) -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name(name);
-    assert!(
-        path.exists(),
-        "{} is not built: run launch/test.sh (or cargo build --release --workspace)",
-        path.display()
-    );
-    path
-}
-
-fn gmipc() -> PathBuf {
-    bin("gmipc")
-}
+mod common;
+use common::{bin, gmipc};
 
 fn out_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("gmipc-pipeline-{tag}-{}", std::process::id()));

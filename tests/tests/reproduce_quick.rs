@@ -5,11 +5,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-fn gmipc() -> PathBuf {
-    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("gmipc");
-    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
-    path
-}
+mod common;
+use common::gmipc;
 
 fn scratch(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("gmipc-reproduce-{tag}-{}", std::process::id()));
@@ -21,11 +18,14 @@ fn scratch(tag: &str) -> PathBuf {
 fn the_quick_reproduction_writes_every_table_and_figure() {
     let out = scratch("quick");
     let o = Command::new(gmipc())
-        .args(["reproduce", "--quick", "--out", out.to_str().unwrap()])
+        .args(["reproduce", "--quick", "--calibration-trials", "1", "--out", out.to_str().unwrap()])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    // The override reached every calibrate job.
+    let log = std::fs::read_to_string(out.join("logs/calibrate-gm-ipc-mixed.log")).unwrap();
+    assert!(log.contains("(1 trials per round"), "{log}");
     for m in
         ["gm-ipc-chair", "ellip-1-mixed", "ellip-2-multi-sofa", "gm-ipc-sofa-no-nll", "gm-ipc-sofa-no-empty"]
     {
@@ -74,5 +74,21 @@ fn missing_models_are_named_before_any_job_starts() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--models") && err.contains("gm-ipc-chair"), "{err}");
     assert!(!out.join("logs").exists(), "nothing started");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_calibration_flags_are_named_before_any_job_starts() {
+    let out = scratch("badcal");
+    for (flag, value) in [("--calibration-trials", "0"), ("--calibration-epsilon", "1.5")] {
+        let o = Command::new(gmipc())
+            .args(["reproduce", "--quick", flag, value, "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(flag), "{err}");
+        assert!(!out.join("logs").exists(), "nothing started");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -89,6 +89,7 @@ fn generate_serial(
 ) -> Result<Split, String> {
     let grid = config.grid.spec();
     let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
+    let mut driver = Provider::new(collector.driver.clone(), config)?;
     for seed in seeds {
         let before = split.steps();
         let scene = Scene::generate(scenario, seed);
@@ -99,7 +100,7 @@ fn generate_serial(
         run_trial_with(
             scene,
             config,
-            Provider::new(collector.driver.clone(), config)?,
+            &mut driver,
             compute,
             seed,
             |_, u| [u[0] + collector.noise * gauss(&mut rng), u[1] + collector.noise * gauss(&mut rng)],

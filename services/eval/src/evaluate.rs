@@ -103,18 +103,20 @@ fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Resul
         ProviderKind::Model(p) => gmipc_ipc::persist::load_info(p).map(|i| i.smoothing).unwrap_or(1.0),
         _ => 1.0,
     };
+    // Closed loop, the tested provider is the driver; open loop it only answers the oracle's maps.
+    let mut tested =
+        if spec.open_loop { Some(Provider::new(spec.kind.clone(), &spec.config)?) } else { None };
+    let driver = if spec.open_loop { ProviderKind::Oracle } else { spec.kind.clone() };
+    let mut driver = Provider::new(driver, &spec.config)?;
     for k in 0..spec.trials {
         let seed = spec.seed + k as u64;
         let scene = Scene::generate(spec.scenario, seed);
-        let mut tested = Provider::new(spec.kind.clone(), &spec.config)?;
-        let driver = if spec.open_loop { ProviderKind::Oracle } else { spec.kind.clone() };
-        let driver = Provider::new(driver, &spec.config)?;
         let compute = Compute::new(ComputePolicy::Cpu).map_err(|e| e.to_string())?;
         let mut seen = Vec::new();
         let trial = run_trial_with(
             scene.clone(),
             &spec.config,
-            driver,
+            &mut driver,
             compute,
             seed,
             |_, u| u,
@@ -122,10 +124,9 @@ fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Resul
                 if s.truth_points.is_empty() {
                     return;
                 }
-                let components = if spec.open_loop {
-                    tested.mixture(s.map, s.cells, Some((s.truth, s.truth_points))).active().to_vec()
-                } else {
-                    s.mixture.active().to_vec()
+                let components = match &mut tested {
+                    Some(t) => t.mixture(s.map, s.cells, Some((s.truth, s.truth_points))).active().to_vec(),
+                    None => s.mixture.active().to_vec(),
                 };
                 let footprint: Vec<_> =
                     sim.visible().iter().flat_map(|&i| scene.obstacles[i].footprint()).collect();
@@ -155,6 +156,8 @@ struct ValidityAcc {
     trial_loss: Vec<f64>,
     trial_miss: Vec<f64>,
     outcomes: Vec<String>,
+    /// Invalid steps by cause: nothing served, served but none of V_t covered, partly covered.
+    invalid: [usize; 3],
 }
 
 impl ValidityAcc {
@@ -173,6 +176,15 @@ impl ValidityAcc {
             self.trial_miss.push(1.0 - mean(&seen.iter().map(|s| s.inclusion).collect::<Vec<_>>()));
         }
         self.all.extend(seen.iter().map(|s| s.inclusion));
+        for s in seen.iter().filter(|s| s.inclusion < VALID_INCLUSION) {
+            self.invalid[if s.components.is_empty() {
+                0
+            } else if s.inclusion == 0.0 {
+                1
+            } else {
+                2
+            }] += 1;
+        }
         self.outcomes.push(trial.result.status.clone());
         Ok(())
     }
@@ -194,6 +206,11 @@ impl ValidityAcc {
             "valid_steps_all_pct": 100.0 * va as f64 / all.len().max(1) as f64,
             "valid_steps_final_pct_wilson95": wilson(vf, finals.len()).map(|v| 100.0 * v),
             "valid_steps_all_pct_wilson95": wilson(va, all.len()).map(|v| 100.0 * v),
+            "invalid_steps": {
+                "nothing_served": self.invalid[0],
+                "none_covered": self.invalid[1],
+                "partly_covered": self.invalid[2],
+            },
             "compactness_final_mean": mean(&self.compact),
             "compactness_final_std": std(&self.compact),
             "area_ratio_final_mean": mean(&self.ratio),

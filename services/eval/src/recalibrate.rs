@@ -74,13 +74,14 @@ fn drive(
 ) -> Result<(Vec<Vec<f64>>, usize), String> {
     let tau = gmipc_planner::chi2_2(config.ipc.rho);
     let (mut needs, mut goals) = (Vec::new(), 0);
+    let mut provider = provider()?;
     for seed in seeds {
         let compute = Compute::new(ComputePolicy::Cpu).map_err(|e| e.to_string())?;
         let mut steps = Vec::new();
         let trial = crate::runner::run_trial_with(
             Scene::generate(scenario, seed),
             config,
-            provider()?,
+            &mut provider,
             compute,
             seed,
             |_, u| u,

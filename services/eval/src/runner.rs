@@ -33,16 +33,23 @@ pub struct StepView<'a> {
     pub mixture: &'a Mixture,
 }
 
-pub fn run_trial(scene: Scene, config: &Config, provider: Provider, compute: Compute, trial: u64) -> Trial {
-    run_trial_with(scene, config, provider, compute, trial, |_, u| u, |_, _| {})
-}
-
-/// `run_trial` with hooks: `perturb(seq, command)` gives the velocity actually applied (the
-/// data-collection controller adds exploration noise there), `on_step` sees each step.
-pub fn run_trial_with(
+pub fn run_trial(
     scene: Scene,
     config: &Config,
     mut provider: Provider,
+    compute: Compute,
+    trial: u64,
+) -> Trial {
+    run_trial_with(scene, config, &mut provider, compute, trial, |_, u| u, |_, _| {})
+}
+
+/// `run_trial` with hooks: `perturb(seq, command)` gives the velocity actually applied (the
+/// data-collection controller adds exploration noise there), `on_step` sees each step. The
+/// provider keeps nothing from one trial to the next, so callers load it once for many.
+pub fn run_trial_with(
+    scene: Scene,
+    config: &Config,
+    provider: &mut Provider,
     compute: Compute,
     trial: u64,
     mut perturb: impl FnMut(u64, [f64; 2]) -> [f64; 2],

@@ -146,7 +146,9 @@ pub fn calibrate_with_floor(
     let conformal = scores[rank - 1];
     if !conformal.is_finite() {
         return Err(format!(
-            "{uncoverable} of {n} calibration steps cannot be covered at any scale (empty map or no component): more than epsilon = {epsilon}"
+            "{uncoverable} of {n} calibration steps cannot be covered at any scale (empty map or no component): more than epsilon = {epsilon} allows; epsilon {:.4} or more would",
+            // The smallest epsilon whose conformal rank falls on a finite score, rounded up.
+            ((uncoverable + 1) as f64 / (n + 1) as f64 * 1e4).ceil() / 1e4
         ));
     }
     let scale = conformal.max(floor);
@@ -202,6 +204,10 @@ mod tests {
         need[1] = vec![f64::INFINITY];
         let e = calibrate(&need, 1.0, 0.1).unwrap_err();
         assert!(e.contains("2 of 10"), "{e}");
+        // It names the smallest epsilon that works: (2 + 1) / 11 = 0.2728 rounded up.
+        assert!(e.contains("epsilon 0.2728 or more"), "{e}");
+        assert_eq!(calibrate(&need, 1.0, 0.2728).unwrap().conformal_scale, 1.0);
+        assert!(calibrate(&need, 1.0, 0.27).is_err());
         assert!(calibrate(&need, 1.0, 0.01).unwrap_err().contains("too few"));
     }
 }

@@ -23,9 +23,15 @@ pub fn backend_device(name: &str) -> Result<burn::prelude::Device, String> {
         "ndarray" => Ok(burn::prelude::Device::ndarray()),
         #[cfg(feature = "wgpu")]
         "wgpu" => Ok(burn::prelude::Device::wgpu(burn::prelude::DeviceKind::DefaultDevice)),
-        "ndarray" | "wgpu" => Err(format!(
-            "backend {name} is not built in: rebuild with `cargo build --release -p gmipc --features {name}`"
-        )),
+        #[cfg(not(feature = "ndarray"))]
+        "ndarray" => Err(not_built(name)),
+        #[cfg(not(feature = "wgpu"))]
+        "wgpu" => Err(not_built(name)),
         other => Err(format!("unknown backend {other:?}: expected flex, ndarray or wgpu")),
     }
+}
+
+#[cfg(not(all(feature = "ndarray", feature = "wgpu")))]
+fn not_built(name: &str) -> String {
+    format!("backend {name} is not built in: rebuild with `cargo build --release -p gmipc --features {name}`")
 }

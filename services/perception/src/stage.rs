@@ -47,38 +47,57 @@ pub struct Perception {
     memory: MapMemory,
 }
 
-/// The raw maps of the last `memory_frames - 1` frames, each with its (trial, step).
+/// Per cell, the steps of its last two sightings in the current trial: O(cells) per frame
+/// whatever the windows.
 #[derive(Default)]
 struct MapMemory {
-    maps: Vec<(Option<(u64, u64)>, Vec<u8>)>,
-    next: usize,
-    raw: Vec<u8>,
+    trial: Option<u64>,
+    last_seq: u64,
+    last: Vec<u64>,
+    prev: Vec<u64>,
+    any: u64,
+    confirmed: u64,
 }
 
+const NEVER: u64 = u64::MAX;
+
 impl MapMemory {
-    fn new(frames: u32, cells: usize) -> Self {
-        Self { maps: (1..frames).map(|_| (None, vec![0; cells])).collect(), next: 0, raw: vec![0; cells] }
+    /// A cell seen in the last `any` frames stays, and one seen twice in the last `confirmed`.
+    fn new(any: u32, confirmed: u32, cells: usize) -> Self {
+        Self {
+            trial: None,
+            last_seq: 0,
+            last: vec![NEVER; cells],
+            prev: vec![NEVER; cells],
+            any: any as u64,
+            confirmed: confirmed as u64,
+        }
     }
 
-    /// ORs into `cells` (this frame's map, of step `seq` of `trial`) the maps of the same trial
-    /// from the previous frames within the window, and remembers this frame's own map.
+    /// Adds to `cells` (this frame's map, of step `seq` of `trial`) the remembered cells of the
+    /// same trial, and remembers this frame's own map. Another trial, or a step that goes back
+    /// (a restart), forgets everything.
     fn merge(&mut self, trial: u64, seq: u64, cells: &mut [u8]) {
-        if self.maps.is_empty() || self.raw.len() != cells.len() {
+        if self.last.len() != cells.len() {
             return;
         }
-        self.raw.copy_from_slice(cells);
-        let window = self.maps.len() as u64;
-        for (stamp, map) in &self.maps {
-            if matches!(*stamp, Some((t, s)) if t == trial && s < seq && seq - s <= window) {
-                for (c, &m) in cells.iter_mut().zip(map) {
-                    *c |= m;
+        if self.trial != Some(trial) || seq < self.last_seq {
+            self.last.fill(NEVER);
+            self.prev.fill(NEVER);
+        }
+        self.trial = Some(trial);
+        self.last_seq = seq;
+        let within = |stamp: u64, window: u64| stamp != NEVER && seq - stamp < window;
+        for ((c, last), prev) in cells.iter_mut().zip(&mut self.last).zip(&mut self.prev) {
+            if *c != 0 {
+                if *last != seq {
+                    *prev = *last;
+                    *last = seq;
                 }
+            } else if within(*last, self.any) || within(*prev, self.confirmed) {
+                *c = 1;
             }
         }
-        let slot = &mut self.maps[self.next];
-        slot.0 = Some((trial, seq));
-        std::mem::swap(&mut slot.1, &mut self.raw);
-        self.next = (self.next + 1) % self.maps.len();
     }
 }
 
@@ -97,7 +116,11 @@ impl Perception {
             scratch: Vec::new(),
             yhat: Vec::new(),
             counts: vec![0; grid.len()],
-            memory: MapMemory::new(config.perception.memory_frames, grid.len()),
+            memory: MapMemory::new(
+                config.perception.memory_frames,
+                config.perception.confirmed_frames,
+                grid.len(),
+            ),
         }
     }
 
@@ -223,7 +246,7 @@ mod tests {
 
     #[test]
     fn a_missed_frame_keeps_the_cells_of_the_window_of_its_trial_only() {
-        let mut m = MapMemory::new(3, 4);
+        let mut m = MapMemory::new(3, 0, 4);
         let mut a = [1, 0, 0, 0];
         m.merge(7, 10, &mut a);
         assert_eq!(a, [1, 0, 0, 0]);
@@ -249,11 +272,40 @@ mod tests {
 
     #[test]
     fn one_frame_of_memory_is_the_per_frame_map() {
-        let mut m = MapMemory::new(1, 2);
+        let mut m = MapMemory::new(1, 0, 2);
         let mut a = [1, 0];
         m.merge(0, 0, &mut a);
         let mut b = [0, 0];
         m.merge(0, 1, &mut b);
         assert_eq!(b, [0, 0]);
+    }
+
+    #[test]
+    fn a_cell_seen_twice_stays_for_the_long_window_one_seen_once_for_the_short() {
+        // Any cell stays 2 frames, one of two frames 4.
+        let mut m = MapMemory::new(2, 4, 3);
+        // Cell 0: an obstacle seen twice; cell 2: a false box of one frame.
+        let mut a = [1, 0, 1];
+        m.merge(1, 0, &mut a);
+        assert_eq!(a, [1, 0, 1]);
+        let mut b = [1, 0, 0];
+        m.merge(1, 1, &mut b);
+        assert_eq!(b, [1, 0, 1]);
+        // Cell 2 is now 2 frames old and leaves; cell 0 stays, confirmed.
+        let mut c = [0, 1, 0];
+        m.merge(1, 2, &mut c);
+        assert_eq!(c, [1, 1, 0]);
+        let mut d = [0; 3];
+        m.merge(1, 3, &mut d);
+        assert_eq!(d, [1, 1, 0]);
+        // Step 0 has left the window of 4: cell 0 has one frame (step 1) left and goes; cell 1
+        // (step 2) is 2 frames old.
+        let mut e = [0; 3];
+        m.merge(1, 4, &mut e);
+        assert_eq!(e, [0; 3]);
+        // Another trial sees nothing of this one.
+        let mut f = [0; 3];
+        m.merge(2, 5, &mut f);
+        assert_eq!(f, [0; 3]);
     }
 }
