@@ -29,7 +29,7 @@ pub struct Args {
     #[arg(long, default_value_t = 2)]
     jobs: usize,
     /// Closed-loop trials per round of each model's `gmipc calibrate` (default 10; the shipped
-    /// models were calibrated with 40, see models/README.md).
+    /// models were calibrated with 30 at epsilon 0.01, see models/README.md).
     #[arg(long, value_name = "N")]
     calibration_trials: Option<usize>,
     /// Rounds at most of each `gmipc calibrate` (default 2).
