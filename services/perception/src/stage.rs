@@ -244,40 +244,31 @@ impl Perception {
 mod tests {
     use super::MapMemory;
 
+    /// This frame's map after `merge`.
+    fn merged<const N: usize>(m: &mut MapMemory, trial: u64, seq: u64, mut cells: [u8; N]) -> [u8; N] {
+        m.merge(trial, seq, &mut cells);
+        cells
+    }
+
     #[test]
     fn a_missed_frame_keeps_the_cells_of_the_window_of_its_trial_only() {
         let mut m = MapMemory::new(3, 0, 4);
-        let mut a = [1, 0, 0, 0];
-        m.merge(7, 10, &mut a);
-        assert_eq!(a, [1, 0, 0, 0]);
-        let mut b = [0, 1, 0, 0];
-        m.merge(7, 11, &mut b);
-        assert_eq!(b, [1, 1, 0, 0]);
+        assert_eq!(merged(&mut m, 7, 10, [1, 0, 0, 0]), [1, 0, 0, 0]);
+        assert_eq!(merged(&mut m, 7, 11, [0, 1, 0, 0]), [1, 1, 0, 0]);
         // A frame with nothing detected still shows both of the last two frames.
-        let mut c = [0; 4];
-        m.merge(7, 12, &mut c);
-        assert_eq!(c, [1, 1, 0, 0]);
+        assert_eq!(merged(&mut m, 7, 12, [0; 4]), [1, 1, 0, 0]);
         // Step 10 is now three frames old: outside the window of 3 frames.
-        let mut d = [0, 0, 0, 1];
-        m.merge(7, 13, &mut d);
-        assert_eq!(d, [0, 1, 0, 1]);
+        assert_eq!(merged(&mut m, 7, 13, [0, 0, 0, 1]), [0, 1, 0, 1]);
         // Another trial (or a restart of this one) sees nothing of the old maps.
-        let mut e = [0; 4];
-        m.merge(8, 14, &mut e);
-        assert_eq!(e, [0; 4]);
-        let mut f = [0; 4];
-        m.merge(8, 3, &mut f);
-        assert_eq!(f, [0; 4]);
+        assert_eq!(merged(&mut m, 8, 14, [0; 4]), [0; 4]);
+        assert_eq!(merged(&mut m, 8, 3, [0; 4]), [0; 4]);
     }
 
     #[test]
     fn one_frame_of_memory_is_the_per_frame_map() {
         let mut m = MapMemory::new(1, 0, 2);
-        let mut a = [1, 0];
-        m.merge(0, 0, &mut a);
-        let mut b = [0, 0];
-        m.merge(0, 1, &mut b);
-        assert_eq!(b, [0, 0]);
+        merged(&mut m, 0, 0, [1, 0]);
+        assert_eq!(merged(&mut m, 0, 1, [0, 0]), [0, 0]);
     }
 
     #[test]
@@ -285,27 +276,15 @@ mod tests {
         // Any cell stays 2 frames, one of two frames 4.
         let mut m = MapMemory::new(2, 4, 3);
         // Cell 0: an obstacle seen twice; cell 2: a false box of one frame.
-        let mut a = [1, 0, 1];
-        m.merge(1, 0, &mut a);
-        assert_eq!(a, [1, 0, 1]);
-        let mut b = [1, 0, 0];
-        m.merge(1, 1, &mut b);
-        assert_eq!(b, [1, 0, 1]);
+        assert_eq!(merged(&mut m, 1, 0, [1, 0, 1]), [1, 0, 1]);
+        assert_eq!(merged(&mut m, 1, 1, [1, 0, 0]), [1, 0, 1]);
         // Cell 2 is now 2 frames old and leaves; cell 0 stays, confirmed.
-        let mut c = [0, 1, 0];
-        m.merge(1, 2, &mut c);
-        assert_eq!(c, [1, 1, 0]);
-        let mut d = [0; 3];
-        m.merge(1, 3, &mut d);
-        assert_eq!(d, [1, 1, 0]);
+        assert_eq!(merged(&mut m, 1, 2, [0, 1, 0]), [1, 1, 0]);
+        assert_eq!(merged(&mut m, 1, 3, [0; 3]), [1, 1, 0]);
         // Step 0 has left the window of 4: cell 0 has one frame (step 1) left and goes; cell 1
         // (step 2) is 2 frames old.
-        let mut e = [0; 3];
-        m.merge(1, 4, &mut e);
-        assert_eq!(e, [0; 3]);
+        assert_eq!(merged(&mut m, 1, 4, [0; 3]), [0; 3]);
         // Another trial sees nothing of this one.
-        let mut f = [0; 3];
-        m.merge(2, 5, &mut f);
-        assert_eq!(f, [0; 3]);
+        assert_eq!(merged(&mut m, 2, 5, [0; 3]), [0; 3]);
     }
 }
