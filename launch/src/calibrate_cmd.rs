@@ -30,6 +30,11 @@ pub struct Args {
     epsilon: f64,
     #[arg(long, default_value_t = 0.95, value_name = "QUANTILE")]
     quantile: f64,
+    /// Also bound the mean missed fraction of V_t over served steps at MISS (conformal risk
+    /// control: inclusion >= 1 - MISS in expectation); 0 turns it off. Steps with an empty map
+    /// (nothing served) are counted apart and set neither scale.
+    #[arg(long, default_value_t = 0.005, value_name = "MISS")]
+    miss: f64,
     /// Rounds at most (each drives at the previous round's scale).
     #[arg(long, default_value_t = 3)]
     rounds: usize,
@@ -53,6 +58,9 @@ pub fn run(a: Args) -> Result<(), Failure> {
     if !(a.tolerance >= 0.0) || a.rounds == 0 {
         return Err(Failure::input("--rounds must be at least 1 and --tolerance at least 0"));
     }
+    if !(a.miss >= 0.0 && a.miss < 1.0) {
+        return Err(Failure::input(format!("--miss must be in [0, 1), got {}", a.miss)));
+    }
     if !(a.epsilon > 0.0 && a.epsilon < 1.0) || !(0.0..=1.0).contains(&a.quantile) {
         return Err(Failure::input(format!(
             "--epsilon must be in (0, 1) and --quantile in [0, 1], got {} and {}",
@@ -68,6 +76,7 @@ pub fn run(a: Args) -> Result<(), Failure> {
         epsilon: a.epsilon,
         max_rounds: a.rounds,
         tolerance: a.tolerance,
+        miss: (a.miss > 0.0).then_some(a.miss),
     };
     println!(
         "closed-loop calibration of {} on {} ({} trials per round, seeds {}..{}), scale now {:.3}",

@@ -135,6 +135,25 @@ pub fn run(e: Eval) -> Result<(), Failure> {
     }
     .map_err(Failure::runtime)?;
     eprintln!();
+    let mut doc = doc;
+    if let Some(rows) = doc.as_object_mut().and_then(|o| o.remove("area_steps")) {
+        let path = a.out.join("validity_steps.csv");
+        let mut csv = evaluate::STEP_COLUMNS.join(",") + "\n";
+        for r in rows.as_array().into_iter().flatten() {
+            let cells: Vec<String> = r
+                .as_array()
+                .into_iter()
+                .flatten()
+                .map(|v| v.as_f64().map_or("".into(), |x| format!("{x}")))
+                .collect();
+            csv.push_str(&(cells.join(",") + "\n"));
+        }
+        std::fs::create_dir_all(&a.out)
+            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", a.out.display())))?;
+        gmipc_eval::write::atomic_write(&path, csv.as_bytes())
+            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+        println!("wrote {} (the sampled steps of the all-steps area figures)", path.display());
+    }
     let path = save(&a.out, &format!("{which}.json"), &doc)?;
     println!("{}", summary(which, &doc));
     println!("wrote {}", path.display());
@@ -152,11 +171,14 @@ pub fn summary(which: &str, d: &Value) -> String {
     );
     match which {
         "validity" => format!(
-            "{head}: inclusion all {:.4}, final {:.4}; valid steps all {:.1} %, final {:.1} %; compactness {:.3}/m^2, area ratio {:.2}, precision {:.3}; Lemma 1 bound {:.4} (measured miscoverage {:.4})",
+            "{head}: inclusion all {:.4}, final {:.4}; valid steps all {:.1} %, final {:.1} %; area ratio all steps median {:.2} (p90 {:.2}), spurious {:.3}; compactness {:.3}/m^2, area ratio {:.2}, precision {:.3}; Lemma 1 bound {:.4} (measured miscoverage {:.4})",
             f("inclusion_all"),
             f("inclusion_final"),
             f("valid_steps_all_pct"),
             f("valid_steps_final_pct"),
+            f("area_ratio_all_median"),
+            f("area_ratio_all_p90"),
+            f("spurious_area_fraction_all_mean"),
             f("compactness_final_mean"),
             f("area_ratio_final_mean"),
             f("precision_final_mean"),

@@ -8,13 +8,16 @@ use gmipc_eval::datagen::{
 };
 use gmipc_ipc::calibrate::{calibrate, needed_scales};
 use gmipc_ipc::dataset::{FORMAT, Manifest, Split, SplitInfo, write_atomic};
-use gmipc_ipc::model::Architecture;
+use gmipc_ipc::model::{Architecture, Head};
 use gmipc_ipc::persist::{self, ModelInfo};
 use gmipc_ipc::train::{TrainOptions, train};
 use gmipc_sim::Scenario;
 
 use crate::Failure;
 use crate::scene_cmd::load_config;
+
+/// Hidden width of the slot head's MLP.
+const SLOT_HIDDEN: usize = 64;
 
 #[derive(clap::Args)]
 pub struct DatagenArgs {
@@ -50,9 +53,22 @@ pub struct TrainArgs {
     /// joined).
     #[arg(long, value_name = "DIR", required = true)]
     data: Vec<PathBuf>,
-    /// Mixture components K (1 and 2 give the Ellip-1 and Ellip-2 baselines).
+    /// Mixture components K (1 and 2 with `--head attention` give the Ellip-1 and Ellip-2
+    /// baselines). With the slot head, K / 2 clusters get two components each.
     #[arg(long)]
     components: usize,
+    /// Where components come from: `slots` (anchored to the perceived clusters, free to move
+    /// into their hidden part; the GM-IPC default) or `attention` (soft attention over the whole
+    /// map, the Ellip baselines and the models of sessions 1-4).
+    #[arg(long, default_value = "slots", value_parser = ["slots", "attention"])]
+    head: String,
+    /// Slot head: weight of the area penalty (sum of the tau-ellipse areas over the footprint
+    /// area of V_t).
+    #[arg(long, default_value_t = 0.05, value_name = "W")]
+    area: f64,
+    /// Slot head: weight of the keep/drop cross-entropy of each cluster's components.
+    #[arg(long, default_value_t = 0.2, value_name = "W")]
+    keep: f64,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -208,7 +224,20 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     if args.epochs == 0 {
         return Err(Failure::input("--epochs must be at least 1"));
     }
-    for (flag, v) in [("--alpha", args.alpha), ("--beta", args.beta), ("--smoothing", args.smoothing)] {
+    let head = if args.head == "slots" { Head::Slots } else { Head::Attention };
+    if head == Head::Slots && args.components % 2 != 0 {
+        return Err(Failure::input(format!(
+            "--components {} with --head slots: must be even (two components per cluster)",
+            args.components
+        )));
+    }
+    for (flag, v) in [
+        ("--alpha", args.alpha),
+        ("--beta", args.beta),
+        ("--smoothing", args.smoothing),
+        ("--area", Some(args.area)),
+        ("--keep", Some(args.keep)),
+    ] {
         if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) || (flag == "--smoothing" && v == Some(0.0)) {
             return Err(Failure::input(format!(
                 "{flag} {v:?} must be a finite number >= 0 (> 0 for --smoothing)"
@@ -268,6 +297,8 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         seed: args.seed,
         patience: args.patience,
         smoothing: args.smoothing.unwrap_or(TrainOptions::default().smoothing),
+        area: if head == Head::Slots { args.area } else { 0.0 },
+        keep: if head == Head::Slots { args.keep } else { 0.0 },
         ..TrainOptions::default()
     };
     if !(args.max_trace > 0.0 && args.max_trace.is_finite()) {
@@ -279,8 +310,9 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     let arch = Architecture {
         components: args.components,
         grid: train_split.width,
-        fusion: 256,
+        fusion: if head == Head::Slots { SLOT_HIDDEN } else { 256 },
         max_trace: args.max_trace,
+        head,
     };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

@@ -61,20 +61,24 @@ const QUICK: Sizes =
     Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1, calibration: (2, 1, 0.5) };
 
 /// A model of the paper: (file stem, scenario its data comes from, K, extra train flags).
+/// GM-IPC has the slot head (four clusters of two components); the Ellip baselines are the
+/// attention network with one or two components over everything seen.
 pub fn models() -> Vec<(String, &'static str, usize, Vec<&'static str>)> {
     let mut v = Vec::new();
     for s in SCENARIOS {
-        let k = if s == "chair" || s == "sofa" { 5 } else { 7 };
-        v.push((format!("gm-ipc-{s}"), s, k, vec![]));
-        v.push((format!("ellip-1-{s}"), s, 1, vec![]));
+        v.push((format!("gm-ipc-{s}"), s, GM_IPC_K, vec![]));
+        v.push((format!("ellip-1-{s}"), s, 1, vec!["--head", "attention"]));
         if s == "multi-sofa" || s == "mixed" {
-            v.push((format!("ellip-2-{s}"), s, 2, vec![]));
+            v.push((format!("ellip-2-{s}"), s, 2, vec!["--head", "attention"]));
         }
     }
-    v.push(("gm-ipc-sofa-no-nll".into(), "sofa", 5, vec!["--no-nll"]));
-    v.push(("gm-ipc-sofa-no-empty".into(), "sofa", 5, vec!["--no-empty"]));
+    v.push(("gm-ipc-sofa-no-nll".into(), "sofa", GM_IPC_K, vec!["--no-nll"]));
+    v.push(("gm-ipc-sofa-no-empty".into(), "sofa", GM_IPC_K, vec!["--no-empty"]));
     v
 }
+
+/// Components of the GM-IPC models: K_MAX, two for each of four clusters.
+const GM_IPC_K: usize = 8;
 
 struct Job {
     name: String,
@@ -157,6 +161,22 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
         ]);
         job(format!("{kind} {name}"), &args, after)
     };
+    // The references, measured by the same protocol: `--model oracle|em`.
+    for s in SCENARIOS {
+        for r in tables::REFERENCES {
+            let (dir, n) = (format!("{out}/eval/{r}-{s}"), sizes.validity_trials.to_string());
+            let common = ["--model", r, "--scenario", s, "--seed", &seed, "--out", &dir];
+            let mut args = vec!["eval", "validity", "--with-confidence", "--trials", &n];
+            args.extend(common);
+            jobs.push(job(format!("validity {r}-{s}"), &args, vec![]));
+            if s == "multi-sofa" || s == "mixed" {
+                let n = sizes.nav_trials.to_string();
+                let mut args = vec!["eval", "nav", "--trials", &n];
+                args.extend(common);
+                jobs.push(job(format!("nav {r}-{s}"), &args, vec![]));
+            }
+        }
+    }
     for (name, s, _, _) in models() {
         jobs.push(eval("validity", &["--with-confidence"], &name, s, sizes.validity_trials));
         if (s == "multi-sofa" || s == "mixed") && !name.contains("no-") {

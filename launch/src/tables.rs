@@ -45,6 +45,10 @@ const PAPER_CONFIDENCE: [(&str, [f64; 2]); 4] = [
     ("chair", [0.894, 0.929]),
 ];
 
+/// Reference rows measured in the same run: ellipses fitted to the true footprints (the area
+/// the learned sets aim at; it uses ground truth) and plain EM over the perceived cells.
+pub const REFERENCES: [&str; 2] = ["oracle", "em"];
+
 struct Table {
     name: &'static str,
     header: Vec<String>,
@@ -94,12 +98,15 @@ fn validity_row(label: [&str; 2], v: Option<&Value>, paper: Option<[f64; 5]>) ->
         format!("{} ± {}", get("compactness_final_mean", 3), get("compactness_final_std", 3)),
         p(4, 2),
         get("area_ratio_final_mean", 2),
+        get("area_ratio_all_median", 2),
+        get("area_ratio_all_p90", 2),
+        get("spurious_area_fraction_all_mean", 3),
         get("precision_final_mean", 3),
         get("lemma1.bound", 3),
     ]
 }
 
-const VALIDITY_HEADER: [&str; 15] = [
+const VALIDITY_HEADER: [&str; 18] = [
     "scenario",
     "model",
     "incl. final",
@@ -112,7 +119,10 @@ const VALIDITY_HEADER: [&str; 15] = [
     "paper",
     "compactness (1/m^2)",
     "paper",
-    "area ratio",
+    "area ratio (final)",
+    "area ratio all (median)",
+    "area ratio all (p90)",
+    "spurious area",
     "precision",
     "Lemma 1 bound (delta 0.05)",
 ];
@@ -123,9 +133,14 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
     let header = |h: &[&str]| h.iter().map(|s| s.to_string()).collect::<Vec<_>>();
 
     let mut rows = Vec::new();
-    for (s, m, p) in PAPER_VALIDITY {
-        let name = format!("{m}-{s}");
-        rows.push(validity_row([s, m], read(&name, "validity.json").as_ref(), Some(p)));
+    for s in SCENARIOS {
+        for (_, m, p) in PAPER_VALIDITY.iter().filter(|r| r.0 == s) {
+            let name = format!("{m}-{s}");
+            rows.push(validity_row([s, m], read(&name, "validity.json").as_ref(), Some(*p)));
+        }
+        for m in REFERENCES {
+            rows.push(validity_row([s, m], read(&format!("{m}-{s}"), "validity.json").as_ref(), None));
+        }
     }
     tables.push(Table { name: "table1_validity", header: header(&VALIDITY_HEADER), rows });
 
@@ -138,22 +153,28 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
     tables.push(Table { name: "table2_ablation", header: header(&VALIDITY_HEADER), rows });
 
     let mut rows = Vec::new();
-    for (s, m, p) in PAPER_NAV {
+    let nav_rows = PAPER_NAV.iter().flat_map(|&(s, m, p)| {
+        let refs = REFERENCES.iter().map(move |&r| (s, r, None));
+        std::iter::once((s, m, Some(p)))
+            .chain(if m == "gm-ipc" { Some(refs) } else { None }.into_iter().flatten())
+    });
+    for (s, m, p) in nav_rows {
         let v = read(&format!("{m}-{s}"), "nav.json");
         let get = |k: &str, d: usize| cell(v.as_ref().and_then(|v| num(v, k)), d);
+        let p = |i: usize, d: usize, f: f64| cell(p.map(|p| p[i] * f), d);
         rows.push(vec![
             s.into(),
             m.into(),
             get("steps_mean", 1),
-            cell(Some(p[0]), 1),
+            p(0, 1, 1.0),
             get("path_length_mean_m", 2),
-            cell(Some(p[1]), 2),
+            p(1, 2, 1.0),
             get("efficiency_mean", 3),
-            cell(Some(p[2]), 2),
+            p(2, 2, 1.0),
             get("ctrl_ms_mean", 2),
-            cell(Some(p[3] * 1e3), 0),
+            p(3, 0, 1e3),
             get("success_rate", 2),
-            cell(Some(p[4]), 2),
+            p(4, 2, 1.0),
             get("collisions", 0),
             get("timeouts", 0),
         ]);
@@ -190,11 +211,13 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
             cell(Some(p[0]), 3),
             cell(get("gm-ipc"), 3),
             cell(Some(p[1]), 3),
+            cell(get("oracle"), 3),
+            cell(get("em"), 3),
         ]);
     }
     tables.push(Table {
         name: "table4_confidence",
-        header: header(&["scenario", "Ellip-1", "paper Ellip", "GM-IPC", "paper GM-IPC"]),
+        header: header(&["scenario", "Ellip-1", "paper Ellip", "GM-IPC", "paper GM-IPC", "oracle", "em"]),
         rows,
     });
 

@@ -16,8 +16,13 @@ fn model_file(tag: &str) -> PathBuf {
     let path = dir.join("untrained.safetensors");
     let device = burn::prelude::Device::flex();
     device.seed(1);
-    let arch =
-        Architecture { components: 3, grid: 128, fusion: 64, max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE };
+    let arch = Architecture {
+        components: 3,
+        grid: 128,
+        fusion: 64,
+        max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
+        head: Default::default(),
+    };
     let info = ModelInfo {
         format: persist::FORMAT.into(),
         architecture: arch,

@@ -10,7 +10,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use gmipc_eval::plots::trajectory_plot;
+use gmipc_eval::canvas::Canvas;
+use gmipc_eval::plots::{step_plot, trajectory_plot};
 use gmipc_eval::write::{atomic_write, write_json};
 use gmipc_sim::record::TrialResult;
 use serde_json::json;
@@ -288,6 +289,21 @@ pub fn run(args: Args) -> Result<(), Failure> {
     )
     .save(&png)
     .map_err(Failure::runtime)?;
+    if let Some(grid) = recording.grid.as_ref() {
+        let steps = snapshot_steps(&recording, SNAPSHOTS);
+        let parts: Vec<_> = steps
+            .iter()
+            .map(|&(mix, map)| {
+                let m = &recording.mixtures[mix];
+                let (seq, cells) = &recording.maps[map];
+                let upto = (*seq as usize + 1).min(path.len());
+                step_plot(&scene, &path[..upto], cells, grid, m, config.ipc.rho, &format!("STEP {seq}"))
+            })
+            .collect();
+        if !parts.is_empty() {
+            Canvas::tile(&parts, 3).save(&args.out.join("snapshots.png")).map_err(Failure::runtime)?;
+        }
+    }
 
     println!(
         "{}: {} steps, path {:.2} m (efficiency {}), {} fallback steps, {} missed commands",
@@ -308,4 +324,23 @@ fn format_tail(lines: &[String]) -> String {
         return String::new();
     }
     format!("; last lines of its stderr:\n  {}", lines.join("\n  "))
+}
+
+/// Steps shown in snapshots.png.
+const SNAPSHOTS: usize = 6;
+
+/// Up to `n` steps spread over the run that have both a served mixture and a map recorded:
+/// (index into mixtures, index into maps).
+fn snapshot_steps(rec: &recorder::Recording, n: usize) -> Vec<(usize, usize)> {
+    let both: Vec<(usize, usize)> = rec
+        .mixtures
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.count > 0)
+        .filter_map(|(i, m)| rec.maps.iter().position(|(s, _)| *s == m.trace.seq).map(|j| (i, j)))
+        .collect();
+    if both.len() <= n {
+        return both;
+    }
+    (0..n).map(|k| both[k * (both.len() - 1) / (n - 1)]).collect()
 }

@@ -18,6 +18,8 @@ pub struct Recording {
     /// Union of the occupied cells of every map received.
     pub seen: Vec<u8>,
     pub grid: Option<shared_types::GridSpec>,
+    /// Each map received, by its step (for the step pictures).
+    pub maps: Vec<(u64, Vec<u8>)>,
 }
 
 pub fn start(
@@ -59,6 +61,7 @@ pub fn start(
                 for (s, &c) in rec.seen.iter_mut().zip(cells) {
                     *s |= c;
                 }
+                rec.maps.push((m.header().trace.seq, cells.to_vec()));
             }
             while let Ok(Some(m)) = mixes.try_recv() {
                 idle = false;

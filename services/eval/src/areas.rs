@@ -68,6 +68,37 @@ pub fn step_areas(
     })
 }
 
+/// The arena the robot moves in: the union is clipped to it (no set can use what lies outside).
+pub const ARENA: ([f32; 2], [f32; 2]) = ([-5.0, -5.0], [5.0, 5.0]);
+/// Samples per step of the all-steps area figures (relative standard error about 1 % when the
+/// union fills a tenth of its box).
+pub const STEP_SAMPLES: u32 = 1 << 18;
+
+/// Union area of the tau-ellipses inside the arena, and the fraction of it outside every true
+/// footprint of the scene (`obstacles`: all of them, seen or not), by one Monte Carlo query.
+pub fn clipped_union(
+    compute: &mut Compute,
+    components: &[Component],
+    tau: f64,
+    obstacles: &[Rect2],
+    samples: u32,
+) -> Result<(f64, f64), String> {
+    let (e, r) = (ellipses(components), rects(obstacles));
+    if e.is_empty() {
+        return Ok((0.0, 0.0));
+    }
+    let (lo, hi) = AreaQuery::bounds(&e, tau as f32, &[]);
+    let lo = [lo[0].max(ARENA.0[0]), lo[1].max(ARENA.0[1])];
+    let hi = [hi[0].min(ARENA.1[0]), hi[1].min(ARENA.1[1])];
+    if lo[0] >= hi[0] || lo[1] >= hi[1] {
+        return Ok((0.0, 0.0));
+    }
+    let q = AreaQuery { ellipses: &e, tau: tau as f32, rects: &r, samples, seed: 0x51F1, lo, hi };
+    let a: AreaEstimate = compute.union_area(&q).map_err(|e| e.to_string())?;
+    let union = a.union();
+    Ok((union, if union > 0.0 { 1.0 - a.precision() } else { 0.0 }))
+}
+
 /// The confidence rho at which the union of `components`' ellipses has area `target` (m^2), by
 /// bisection on tau = chi^2_{2,rho} over the same samples (so the area is monotone in tau);
 /// clamped to [RHO_MIN, RHO_MAX].

@@ -184,6 +184,32 @@ impl Canvas {
         crate::write::atomic_write(path, &bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))
     }
 
+    /// Tiles equally sized canvases into one, `columns` per row, in reading order.
+    pub fn tile(parts: &[Canvas], columns: usize) -> Canvas {
+        let (w, h) = parts.first().map_or((1, 1), |c| (c.width, c.height));
+        let columns = columns.max(1);
+        let rows = parts.len().div_ceil(columns).max(1);
+        let (width, height) = (w * columns as u32, h * rows as u32);
+        let mut out = Canvas {
+            width,
+            height,
+            rgb: vec![255; (width * height * 3) as usize],
+            lo: 0.0,
+            hi: 1.0,
+            margin: 0,
+        };
+        for (k, c) in parts.iter().enumerate() {
+            let (ox, oy) = ((k % columns) as u32 * w, (k / columns) as u32 * h);
+            for y in 0..c.height.min(h) {
+                let src = ((y * c.width) * 3) as usize;
+                let dst = (((oy + y) * width + ox) * 3) as usize;
+                let n = (c.width.min(w) * 3) as usize;
+                out.rgb[dst..dst + n].copy_from_slice(&c.rgb[src..src + n]);
+            }
+        }
+        out
+    }
+
     pub fn pixel(&self, x: u32, y: u32) -> Rgb {
         let i = ((y * self.width + x) * 3) as usize;
         [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]

@@ -10,7 +10,7 @@ use serde_json::{Value, json};
 use shared_types::config::{ComputePolicy, Config};
 use shared_types::{Component, Point2};
 
-use crate::areas::{SAMPLES, solved_confidence, step_areas};
+use crate::areas::{SAMPLES, STEP_SAMPLES, clipped_union, solved_confidence, step_areas};
 use crate::metrics::{inclusion_rate, wilson};
 use crate::runner::{Trial, run_trial_with};
 
@@ -23,6 +23,8 @@ pub const CONFIDENCE_STRIDE: usize = 20;
 /// Samples per area in the bisection: the box holds the ellipses at rho = 0.9999, so the union
 /// covers a tenth of it or more and the relative standard error stays near 0.5 %.
 pub const CONFIDENCE_SAMPLES: u32 = 1 << 18;
+/// The all-steps area figures use every this many steps with V_t of a trial (and its last).
+pub const AREA_STRIDE: usize = 4;
 /// Lemma 1 is reported at this delta.
 pub const LEMMA1_DELTA: f64 = 0.05;
 
@@ -44,6 +46,10 @@ struct Seen {
     footprint: Vec<gmipc_sim::Rect2>,
     footprint_area: f64,
     loss: f64,
+    /// Every obstacle of the scene, seen or not (for the spurious area).
+    obstacles: std::rc::Rc<Vec<gmipc_sim::Rect2>>,
+    /// The map had an occupied cell (a step with an empty map is a perception miss).
+    perceived: bool,
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -113,6 +119,8 @@ fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Resul
         let scene = Scene::generate(spec.scenario, seed);
         let compute = Compute::new(ComputePolicy::Cpu).map_err(|e| e.to_string())?;
         let mut seen = Vec::new();
+        let obstacles =
+            std::rc::Rc::new(scene.obstacles.iter().flat_map(|o| o.footprint()).collect::<Vec<_>>());
         let trial = run_trial_with(
             scene.clone(),
             &spec.config,
@@ -136,6 +144,8 @@ fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Resul
                     footprint_area: sim.truth().area(sim.visible()),
                     footprint,
                     components,
+                    obstacles: obstacles.clone(),
+                    perceived: s.cells.contains(&1),
                 });
             },
         );
@@ -158,6 +168,29 @@ struct ValidityAcc {
     outcomes: Vec<String>,
     /// Invalid steps by cause: nothing served, served but none of V_t covered, partly covered.
     invalid: [usize; 3],
+    /// Inclusion of the steps whose map had an occupied cell.
+    perceived: Vec<f64>,
+    /// Every AREA_STRIDE-th step: union (clipped to the arena) over the V_t footprint area,
+    /// and the fraction of the union outside every footprint.
+    ratio_all: Vec<f64>,
+    spurious_all: Vec<f64>,
+    /// Per sampled step: trial, step, inclusion, V_t footprint (m^2), union (m^2), spurious
+    /// fraction, components served.
+    rows: Vec<[f64; 7]>,
+}
+
+/// Columns of `validity_steps.csv` (the rows of ValidityAcc).
+pub const STEP_COLUMNS: [&str; 7] =
+    ["trial", "step", "inclusion", "footprint_m2", "union_m2", "spurious_fraction", "components"];
+
+/// The q-quantile (nearest rank) of `v`, or null when it is empty.
+fn quantile(v: &[f64], q: f64) -> Value {
+    if v.is_empty() {
+        return Value::Null;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    json!(s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1])
 }
 
 impl ValidityAcc {
@@ -176,6 +209,19 @@ impl ValidityAcc {
             self.trial_miss.push(1.0 - mean(&seen.iter().map(|s| s.inclusion).collect::<Vec<_>>()));
         }
         self.all.extend(seen.iter().map(|s| s.inclusion));
+        self.perceived.extend(seen.iter().filter(|s| s.perceived).map(|s| s.inclusion));
+        let last = seen.len().saturating_sub(1);
+        for (i, s) in seen.iter().enumerate().filter(|(i, _)| i % AREA_STRIDE == 0 || *i == last) {
+            let (union, spurious) = clipped_union(compute, &s.components, tau, &s.obstacles, STEP_SAMPLES)
+                .map_err(|e| format!("union area at step {i}: {e}"))?;
+            if s.footprint_area > 0.0 {
+                self.ratio_all.push(union / s.footprint_area);
+                self.spurious_all.push(spurious);
+            }
+            let trial = self.outcomes.len() as f64;
+            let n = s.components.len() as f64;
+            self.rows.push([trial, i as f64, s.inclusion, s.footprint_area, union, spurious, n]);
+        }
         for s in seen.iter().filter(|s| s.inclusion < VALID_INCLUSION) {
             self.invalid[if s.components.is_empty() {
                 0
@@ -211,6 +257,17 @@ impl ValidityAcc {
                 "none_covered": self.invalid[1],
                 "partly_covered": self.invalid[2],
             },
+            "inclusion_perceived": mean(&self.perceived),
+            "valid_steps_perceived_pct": 100.0 * valid(&self.perceived) as f64 / self.perceived.len().max(1) as f64,
+            "steps_nothing_perceived": all.len() - self.perceived.len(),
+            "area_ratio_all_median": quantile(&self.ratio_all, 0.5),
+            "area_ratio_all_mean": mean_or_null(&self.ratio_all),
+            "area_ratio_all_p90": quantile(&self.ratio_all, 0.9),
+            "spurious_area_fraction_all_mean": mean_or_null(&self.spurious_all),
+            "area_all_steps": self.ratio_all.len(),
+            "area_all_stride": AREA_STRIDE,
+            "area_all_samples": STEP_SAMPLES,
+            "area_steps": self.rows,
             "compactness_final_mean": mean(&self.compact),
             "compactness_final_std": std(&self.compact),
             "area_ratio_final_mean": mean(&self.ratio),

@@ -58,6 +58,53 @@ pub fn scene_plot(scene: &Scene, frame: Option<&Frame>, hfov_deg: f64, robot_rad
     c
 }
 
+fn ellipses(c: &mut Canvas, m: &shared_types::Mixture, tau: f64, width: f64) {
+    for comp in m.active() {
+        let e = gmipc_planner::Ellipse::from_component(comp, tau, 0.0);
+        let (s, co) = e.theta.sin_cos();
+        let pts: Vec<[f64; 2]> = (0..64)
+            .map(|k| {
+                let t = k as f64 / 64.0 * std::f64::consts::TAU;
+                let (x, y) = (e.a * t.cos(), e.b * t.sin());
+                [e.center[0] + co * x - s * y, e.center[1] + s * x + co * y]
+            })
+            .collect();
+        c.polygon(&pts, PURPLE, width);
+    }
+}
+
+/// One step as the IPC stage saw it: true footprints yellow, that step's map blue, its 95 %
+/// ellipses purple, the robot black with a heading tick, the path so far grey.
+pub fn step_plot(
+    scene: &Scene,
+    path: &[[f64; 2]],
+    cells: &[u8],
+    grid: &shared_types::GridSpec,
+    mixture: &shared_types::Mixture,
+    rho: f64,
+    title: &str,
+) -> Canvas {
+    let mut c = arena_with_footprints(scene, false);
+    let cs = grid.cell_size as f64;
+    for (k, _) in cells.iter().enumerate().filter(|(_, v)| **v == 1) {
+        let (i, j) = (k % grid.cells_x as usize, k / grid.cells_x as usize);
+        let p =
+            [grid.origin[0] as f64 + (i as f64 + 0.5) * cs, grid.origin[1] as f64 + (j as f64 + 0.5) * cs];
+        c.dot(p, 2.2, BLUE);
+    }
+    ellipses(&mut c, mixture, gmipc_planner::chi2_2(rho), 2.0);
+    for w in path.windows(2) {
+        c.line(w[0], w[1], DARK_GREY, 1.5);
+    }
+    let r = mixture.robot;
+    let pos = [r.position[0] as f64, r.position[1] as f64];
+    c.disk(pos, 0.2, BLACK);
+    let h = r.heading as f64;
+    c.line(pos, [pos[0] + 0.6 * h.cos(), pos[1] + 0.6 * h.sin()], BLACK, 2.0);
+    c.text(30, 8, title, BLACK, 2);
+    c
+}
+
 /// Like the paper's Fig. 5: true footprints yellow, perceived cells blue, the 95 % ellipses of
 /// every `every`-th step's mixture, the path, start and goal.
 pub fn trajectory_plot(
@@ -81,18 +128,7 @@ pub fn trajectory_plot(
     }
     let tau = gmipc_planner::chi2_2(rho);
     for m in mixtures.iter().step_by(every.max(1)) {
-        for comp in m.active() {
-            let e = gmipc_planner::Ellipse::from_component(comp, tau, 0.0);
-            let (s, co) = e.theta.sin_cos();
-            let pts: Vec<[f64; 2]> = (0..48)
-                .map(|k| {
-                    let t = k as f64 / 48.0 * std::f64::consts::TAU;
-                    let (x, y) = (e.a * t.cos(), e.b * t.sin());
-                    [e.center[0] + co * x - s * y, e.center[1] + s * x + co * y]
-                })
-                .collect();
-            c.polygon(&pts, PURPLE, 1.0);
-        }
+        ellipses(&mut c, m, tau, 1.0);
     }
     for w in path.windows(2) {
         c.line(w[0], w[1], BLACK, 2.0);

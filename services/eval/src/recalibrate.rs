@@ -12,7 +12,7 @@
 use std::ops::Range;
 use std::path::Path;
 
-use gmipc_ipc::calibrate::{Calibration, calibrate_with_floor};
+use gmipc_ipc::calibrate::{Calibration, calibrate_targets};
 use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
@@ -54,6 +54,8 @@ pub struct Request<'a> {
     pub max_rounds: usize,
     /// Stop once the round's factor is within this of 1.
     pub tolerance: f64,
+    /// Also bound the mean missed fraction of V_t by conformal risk control at this level.
+    pub miss: Option<f64>,
 }
 
 /// d^2 / tau of `p` to the nearest component (infinity without one).
@@ -87,6 +89,11 @@ fn drive(
             |_, u| u,
             |_, s| {
                 if s.truth_points.is_empty() {
+                    return;
+                }
+                // An empty map is a perception miss: an empty row, counted apart by calibrate.
+                if !s.cells.contains(&1) {
+                    steps.push(Vec::new());
                     return;
                 }
                 let prec = Precisions::new(s.mixture.active());
@@ -131,7 +138,7 @@ pub fn recalibrate(
         needs.extend(nb);
         // Unlike training's calibration, this one may shrink (the trials measured the served
         // sets), by at most half a round so that one lucky round cannot collapse the sets.
-        let mut c = calibrate_with_floor(&needs, req.point_quantile, req.epsilon, MIN_FACTOR)?;
+        let mut c = calibrate_targets(&needs, req.point_quantile, req.epsilon, req.miss, MIN_FACTOR)?;
         c.method = "split conformal on closed-loop trials driven by the model";
         let factor = c.scale;
         let round = Round {

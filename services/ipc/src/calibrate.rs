@@ -27,8 +27,18 @@ pub struct Calibration {
     /// The conformal quantile before the floor at 1.
     pub conformal_scale: f64,
     pub samples: usize,
-    /// Steps no finite scale covers (empty map or no component).
+    /// Served steps no finite scale covers (no component with a finite distance).
     pub uncoverable: usize,
+    /// Steps where nothing was served (an empty map: a perception miss no scale can fix),
+    /// counted apart and left out of the ranking, so they do not inflate every set.
+    #[serde(default)]
+    pub nothing_served: usize,
+    /// The conformal-risk-control target on the mean missed fraction of V_t, when one was set,
+    /// and the scale it alone asked for.
+    #[serde(default)]
+    pub miss_target: Option<f64>,
+    #[serde(default)]
+    pub risk_scale: Option<f64>,
     /// On the calibration split, before and after scaling: mean inclusion and the fraction of
     /// steps with inclusion >= point_quantile.
     pub inclusion_before: f64,
@@ -61,15 +71,15 @@ pub fn needed_scales(
         let k = model.components();
         for (j, &n) in chunk.iter().enumerate() {
             split.map(n, &mut map);
-            // The served provider returns no components for an empty map.
-            let served = map.contains(&1);
+            // The served provider returns no components for an empty map: an empty row.
+            if !map.contains(&1) {
+                out.push(Vec::new());
+                continue;
+            }
             let need = split
                 .truth(n)
                 .iter()
                 .map(|p| {
-                    if !served {
-                        return f64::INFINITY;
-                    }
                     (0..k)
                         .filter(|&i| weights[j * k + i] >= min_weight)
                         .map(|i| {
@@ -110,8 +120,31 @@ fn measure(need: &[Vec<f64>], scale: f64, q: f64) -> (f64, f64) {
     (rates.iter().sum::<f64>() / n, rates.iter().filter(|&&r| r >= q).count() as f64 / n)
 }
 
+/// The smallest scale c at which the conformal-risk-control bound on the mean missed fraction
+/// of V_t, (n R(c) + 1) / (n + 1) with R the empirical mean over the n served steps, is at most
+/// `alpha` (None when no finite scale gets there). The missed fraction is monotone in c, so
+/// bisection on log c finds it.
+pub fn risk_scale(need: &[Vec<f64>], alpha: f64) -> Option<f64> {
+    let steps: Vec<&Vec<f64>> = need.iter().filter(|s| !s.is_empty()).collect();
+    let n = steps.len() as f64;
+    let bound = |c: f64| {
+        let r: f64 = steps.iter().map(|s| s.iter().filter(|&&d| d > c).count() as f64 / s.len() as f64).sum();
+        (r + 1.0) / (n + 1.0)
+    };
+    let (mut lo, mut hi) = (1e-3f64.ln(), 1e4f64.ln());
+    if steps.is_empty() || bound(hi.exp()) > alpha {
+        return None;
+    }
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if bound(mid.exp()) <= alpha { hi = mid } else { lo = mid }
+    }
+    Some(hi.exp())
+}
+
 /// The calibrated scale for the per-step needs of a held-out split, never below 1 (training's
-/// calibration only enlarges what the network gives).
+/// calibration only enlarges what the network gives). A step is a row of needs; an empty row is
+/// a step where nothing was served.
 pub fn calibrate(need: &[Vec<f64>], point_quantile: f64, epsilon: f64) -> Result<Calibration, String> {
     calibrate_with_floor(need, point_quantile, epsilon, 1.0)
 }
@@ -123,6 +156,21 @@ pub fn calibrate_with_floor(
     epsilon: f64,
     floor: f64,
 ) -> Result<Calibration, String> {
+    calibrate_targets(need, point_quantile, epsilon, None, floor)
+}
+
+/// `calibrate_with_floor`, and with `miss` also the smallest scale whose risk-control bound on
+/// the mean missed fraction of V_t is at most `miss` (the larger of the two is served).
+pub fn calibrate_targets(
+    need: &[Vec<f64>],
+    point_quantile: f64,
+    epsilon: f64,
+    miss: Option<f64>,
+    floor: f64,
+) -> Result<Calibration, String> {
+    if miss.is_some_and(|m| !(m > 0.0 && m < 1.0)) {
+        return Err(format!("calibration needs a miss target in (0, 1), got {miss:?}"));
+    }
     if !(0.0..=1.0).contains(&point_quantile) || !(epsilon > 0.0 && epsilon < 1.0) {
         return Err(format!(
             "calibration needs point_quantile in [0, 1] and epsilon in (0, 1), got {point_quantile} and {epsilon}"
@@ -130,8 +178,11 @@ pub fn calibrate_with_floor(
     }
     let mut scores: Vec<f64> =
         need.iter().filter(|s| !s.is_empty()).map(|s| step_score(s, point_quantile)).collect();
+    let nothing_served = need.len() - scores.len();
     if scores.is_empty() {
-        return Err("calibration split has no step with a visible obstacle".into());
+        return Err(format!(
+            "calibration has no served step with a visible obstacle ({nothing_served} with nothing served)"
+        ));
     }
     scores.sort_by(f64::total_cmp);
     let n = scores.len();
@@ -146,12 +197,18 @@ pub fn calibrate_with_floor(
     let conformal = scores[rank - 1];
     if !conformal.is_finite() {
         return Err(format!(
-            "{uncoverable} of {n} calibration steps cannot be covered at any scale (empty map or no component): more than epsilon = {epsilon} allows; epsilon {:.4} or more would",
+            "{uncoverable} of {n} served calibration steps cannot be covered at any scale (no component with a finite distance): more than epsilon = {epsilon} allows; epsilon {:.4} or more would",
             // The smallest epsilon whose conformal rank falls on a finite score, rounded up.
             ((uncoverable + 1) as f64 / (n + 1) as f64 * 1e4).ceil() / 1e4
         ));
     }
-    let scale = conformal.max(floor);
+    let risk = match miss {
+        Some(alpha) => Some(risk_scale(need, alpha).ok_or_else(|| {
+            format!("no finite scale brings the mean missed fraction of the {n} served steps under {alpha}")
+        })?),
+        None => None,
+    };
+    let scale = conformal.max(risk.unwrap_or(0.0)).max(floor);
     let (inclusion_before, valid_before) = measure(need, 1.0, point_quantile);
     let (inclusion_after, valid_after) = measure(need, scale, point_quantile);
     Ok(Calibration {
@@ -162,6 +219,9 @@ pub fn calibrate_with_floor(
         conformal_scale: conformal,
         samples: n,
         uncoverable,
+        nothing_served,
+        miss_target: miss,
+        risk_scale: risk,
         inclusion_before,
         valid_before,
         inclusion_after,
@@ -203,11 +263,40 @@ mod tests {
         need[0] = vec![f64::INFINITY];
         need[1] = vec![f64::INFINITY];
         let e = calibrate(&need, 1.0, 0.1).unwrap_err();
-        assert!(e.contains("2 of 10"), "{e}");
+        assert!(e.contains("2 of 10 served"), "{e}");
         // It names the smallest epsilon that works: (2 + 1) / 11 = 0.2728 rounded up.
         assert!(e.contains("epsilon 0.2728 or more"), "{e}");
         assert_eq!(calibrate(&need, 1.0, 0.2728).unwrap().conformal_scale, 1.0);
         assert!(calibrate(&need, 1.0, 0.27).is_err());
         assert!(calibrate(&need, 1.0, 0.01).unwrap_err().contains("too few"));
+    }
+
+    #[test]
+    fn nothing_served_steps_are_counted_apart_and_do_not_set_the_scale() {
+        // 20 served steps needing 1..=20 and five where nothing was served (empty rows): the
+        // rank is over the 20 alone, ceil(21 * 0.9) = 19.
+        let mut need: Vec<Vec<f64>> = (1..=20).map(|s| vec![s as f64]).collect();
+        need.extend((0..5).map(|_| Vec::new()));
+        let c = calibrate(&need, 1.0, 0.1).unwrap();
+        assert_eq!((c.conformal_scale, c.samples, c.nothing_served, c.uncoverable), (19.0, 20, 5, 0));
+    }
+
+    #[test]
+    fn risk_control_bounds_the_mean_missed_fraction() {
+        // 99 steps of 100 samples needing 0.01..=1.00; one step of a sample that needs 50.
+        let mut need: Vec<Vec<f64>> =
+            (0..99).map(|_| (1..=100).map(|i| i as f64 / 100.0).collect()).collect();
+        need.push(vec![50.0]);
+        // alpha 0.05: (100 R + 1) / 101 <= 0.05 -> R <= 0.0405; the lone step alone costs 0.01,
+        // so 99 steps may miss 3 of their 100 samples each: c = 0.97.
+        let c = risk_scale(&need, 0.05).unwrap();
+        assert!((0.96..0.971).contains(&c), "{c}");
+        let r: f64 = need.iter().map(|s| s.iter().filter(|&&d| d > c).count() as f64 / s.len() as f64).sum();
+        assert!((r + 1.0) / 101.0 <= 0.05);
+        // A target below what the lone step allows at any finite scale: 1 / 101 > 0.009.
+        assert!(risk_scale(&need[..99], 0.009).is_none());
+        let t = calibrate_targets(&need, 0.95, 0.1, Some(0.05), 0.0).unwrap();
+        assert_eq!(t.scale, t.conformal_scale.max(c));
+        assert!(calibrate_targets(&need, 0.95, 0.1, Some(1.5), 0.0).is_err());
     }
 }

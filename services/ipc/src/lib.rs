@@ -9,6 +9,8 @@ pub mod losses;
 pub mod model;
 pub mod persist;
 mod provider;
+pub mod slot_net;
+pub mod slots;
 pub mod train;
 
 pub use provider::{Provider, ProviderKind};

@@ -55,10 +55,64 @@ pub struct Architecture {
     /// were trained with DEFAULT_MAX_TRACE.
     #[serde(default = "default_max_trace")]
     pub max_trace: f64,
+    /// Where components come from; files without it have the attention head.
+    #[serde(default, skip_serializing_if = "Head::is_attention")]
+    pub head: Head,
 }
 
+/// How a network places its components.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Head {
+    /// Soft attention over the occupied cells of the whole map (sessions 1-4; the Ellip
+    /// baselines keep it: one or two ellipses over everything seen).
+    #[default]
+    Attention,
+    /// Components anchored to the perceived clusters, free to move into the hidden part of an
+    /// obstacle (crate::slot_net).
+    Slots,
+}
+
+impl Head {
+    fn is_attention(&self) -> bool {
+        *self == Head::Attention
+    }
+}
+
+/// The GM-IPC network of either head.
 #[derive(Module, Debug)]
-pub struct GmIpc {
+pub enum GmIpc {
+    Attention(AttentionNet),
+    Slots(crate::slot_net::SlotNet),
+}
+
+impl GmIpc {
+    pub fn new(arch: &Architecture, device: &Device) -> Self {
+        match arch.head {
+            Head::Attention => GmIpc::Attention(AttentionNet::new(arch, device)),
+            Head::Slots => GmIpc::Slots(crate::slot_net::SlotNet::new(arch, device)),
+        }
+    }
+
+    pub fn components(&self) -> usize {
+        match self {
+            GmIpc::Attention(n) => n.components(),
+            GmIpc::Slots(n) => n.components(),
+        }
+    }
+
+    /// maps [B, 1, G, G] (0/1), states [B, STATE_FEATURES] -> the mixture.
+    pub fn forward(&self, maps: Tensor<4>, states: Tensor<2>) -> MixtureTensors {
+        match self {
+            GmIpc::Attention(n) => n.forward(maps, states),
+            GmIpc::Slots(n) => n.forward(maps, states).0,
+        }
+    }
+}
+
+/// The attention network (the original GM-IPC head).
+#[derive(Module, Debug)]
+pub struct AttentionNet {
     conv1: Conv2d,
     conv2: Conv2d,
     conv3: Conv2d,
@@ -82,7 +136,7 @@ fn conv(i: usize, o: usize, device: &Device) -> Conv2d {
         .init(device)
 }
 
-impl GmIpc {
+impl AttentionNet {
     pub fn new(arch: &Architecture, device: &Device) -> Self {
         let side = arch.grid / 16;
         let flat = CHANNELS[3] * side * side;
@@ -158,7 +212,7 @@ impl GmIpc {
     }
 }
 
-impl GmIpc {
+impl AttentionNet {
     /// [B, C, H, W] features over the arena and [B, 1, H, W] occupancy (1 where the map has a
     /// cell) -> per component the attention's centre of mass [B, K, 2] (m) and second central
     /// moment [B, K, 3] (xx, xy, yy; m^2, each cell counted as the uniform square it is). The

@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::dataset::Split;
-use crate::losses::{empty, inclusion, nll};
+use crate::losses::{MixtureTensors, empty, inclusion, nll};
 use crate::model::{Architecture, GmIpc, STATE_FEATURES, state_features};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -37,7 +37,19 @@ pub struct TrainOptions {
     /// whole-cell shifts of up to this many cells, applied alike to map, state, V_t and free
     /// cells of each training sample; 0 cells and no symmetry when negative.
     pub augment_shift: i32,
+    /// Slot heads only: weight of the union-area penalty (sum of the components' tau-ellipse
+    /// areas over the footprint area of V_t) and of the keep/drop cross-entropy of each slot's
+    /// weights (a slot is kept when V_t lies within `KEEP_MARGIN` of its cluster).
+    #[serde(default)]
+    pub area: f64,
+    #[serde(default)]
+    pub keep: f64,
 }
+
+/// A slot whose cluster has V_t within this of its bounding box is a real obstacle (m).
+pub const KEEP_MARGIN: f64 = 0.3;
+/// Footprint area of one V_t sample (m^2): the default lattice spacing squared.
+const SAMPLE_AREA: f32 = 0.025 * 0.025;
 
 impl Default for TrainOptions {
     fn default() -> Self {
@@ -58,6 +70,8 @@ impl Default for TrainOptions {
             free_cells: 192,
             seed: 0,
             augment_shift: 16,
+            area: 0.0,
+            keep: 0.0,
         }
     }
 }
@@ -81,6 +95,10 @@ pub struct Batch {
     pub point_mask: Tensor<2>,
     pub free: Tensor<3>,
     pub free_mask: Tensor<2>,
+    /// Footprint area of each sample's V_t (m^2): [B].
+    pub footprint: Tensor<1>,
+    /// V_t as drawn (the first `points` of each sample), for the keep labels.
+    drawn: Vec<Vec<[f32; 2]>>,
 }
 
 /// One of the 8 symmetries of the square (rotation by `rot` quarter turns after an optional
@@ -155,6 +173,8 @@ pub fn batch_with(
     let (mut pts, mut pmask) = (vec![0f32; b * np * 2], vec![0f32; b * np]);
     let (mut free, mut fmask) = (vec![0f32; b * nf * 2], vec![0f32; b * nf]);
     let mut map = vec![0u8; cells];
+    let mut footprint = Vec::with_capacity(b);
+    let mut drawn = Vec::with_capacity(b);
     let mut free_map = vec![0u8; cells];
     let cs = 10.0 / g as f32;
     for (j, &n) in idx.iter().enumerate() {
@@ -177,11 +197,16 @@ pub fn batch_with(
         let (p, v, goal) = (tf.point([st[0], st[1]]), tf.vector([st[2], st[3]]), tf.point([st[4], st[5]]));
         states.extend(state_features(&[p[0], p[1], v[0], v[1], goal[0], goal[1], tf.heading(st[6])]));
         let truth = split.truth(n);
+        footprint.push(truth.len() as f32 * SAMPLE_AREA);
+        let mut mine = Vec::with_capacity(np);
         for k in 0..np.min(truth.len()) {
             let p = if truth.len() <= np { truth[k] } else { truth[rng.random_range(0..truth.len())] };
-            pts[(j * np + k) * 2..(j * np + k) * 2 + 2].copy_from_slice(&tf.point(p));
+            let p = tf.point(p);
+            pts[(j * np + k) * 2..(j * np + k) * 2 + 2].copy_from_slice(&p);
             pmask[j * np + k] = 1.0;
+            mine.push(p);
         }
+        drawn.push(mine);
         // Half hard negatives (free cells within 1.5 m of the obstacle points), half from the
         // whole arena, so no component can park in free space far from the obstacles.
         split.free_of(n, &mut free_map);
@@ -218,15 +243,32 @@ pub fn batch_with(
         point_mask: Tensor::from_data(t(pmask, vec![b, np]), device),
         free: Tensor::from_data(t(free, vec![b, nf, 2]), device),
         free_mask: Tensor::from_data(t(fmask, vec![b, nf]), device),
+        footprint: Tensor::from_data(t(footprint, vec![b]), device),
+        drawn,
     }
 }
 
 /// (total, inclusion) losses of a batch, each averaged over the batch.
 pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tensor<1>) {
     let tau = -2.0 * (-opts.rho).ln_1p();
-    let m = model.forward(b.maps.clone(), b.states.clone());
+    let (m, slots) = match model {
+        GmIpc::Slots(net) => {
+            let (m, inputs) = net.forward(b.maps.clone(), b.states.clone());
+            (m, Some(inputs))
+        }
+        other => (other.forward(b.maps.clone(), b.states.clone()), None),
+    };
     let incl = inclusion(&m, b.points.clone(), b.point_mask.clone(), tau, opts.smoothing).mean();
     let mut total = incl.clone();
+    if let Some(inputs) = &slots {
+        if opts.area > 0.0 {
+            total =
+                total + union_area_bound(&m, &inputs.component_mask, &b.footprint, tau).mean() * opts.area;
+        }
+        if opts.keep > 0.0 {
+            total = total + keep_loss(&m, inputs, b).mean() * opts.keep;
+        }
+    }
     if opts.alpha > 0.0 {
         total = total + nll(&m, b.points.clone(), b.point_mask.clone()).mean() * opts.alpha;
     }
@@ -238,21 +280,58 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
     (total, incl)
 }
 
+/// Sum of the served components' tau-ellipse areas (pi tau sqrt(det Sigma)), an upper bound
+/// of their union, over the footprint area of V_t: [B].
+fn union_area_bound(m: &MixtureTensors, mask: &Tensor<2>, footprint: &Tensor<1>, tau: f64) -> Tensor<1> {
+    let [b, k, _] = m.covs.dims();
+    let c = |i: usize| m.covs.clone().slice([0..b, 0..k, i..i + 1]).reshape([b, k]);
+    let det = (c(0) * c(2) - c(1).powi_scalar(2)).clamp_min(1e-12);
+    let area = det.sqrt() * (std::f64::consts::PI * tau) * mask.clone();
+    area.sum_dim(1).reshape([b]) / footprint.clone().clamp_min(0.05)
+}
+
+/// Cross-entropy of each occupied slot's component weights against whether the slot is a real
+/// obstacle (V_t near its cluster): [B].
+fn keep_loss(m: &MixtureTensors, inputs: &crate::slot_net::SlotInputs, b: &Batch) -> Tensor<1> {
+    let [n, k] = m.weights.dims();
+    let mut labels = vec![0f32; n * k];
+    for (j, slots) in inputs.slots.iter().enumerate() {
+        for (s, slot) in slots.iter().enumerate() {
+            let real = b.drawn[j].iter().any(|p| slot.near([p[0] as f64, p[1] as f64], KEEP_MARGIN));
+            for c in 0..crate::slot_net::PER_SLOT {
+                labels[j * k + s * crate::slot_net::PER_SLOT + c] = f32::from(u8::from(real));
+            }
+        }
+    }
+    let y = Tensor::<2>::from_data(TensorData::new(labels, [n, k]), &m.weights.device());
+    let w = m.weights.clone().clamp(1e-6, 1.0 - 1e-6);
+    let ce = (y.clone() * w.clone().log() + (y.neg() + 1.0) * (w.neg() + 1.0).log()).neg();
+    let mask = inputs.component_mask.clone();
+    ((ce * mask.clone()).sum_dim(1) / mask.sum_dim(1).clamp_min(1.0)).reshape([n])
+}
+
 fn value(t: Tensor<1>) -> f64 {
     t.into_data().try_into_vec_as::<f64>().map(|v| v[0]).unwrap_or(f64::NAN)
 }
 
 /// Mean inclusion loss over a split (no gradients).
 pub fn evaluate(model: &GmIpc, split: &Split, opts: &TrainOptions, device: &Device) -> f64 {
+    evaluate_both(model, split, opts, device).1
+}
+
+/// Mean (total, inclusion) losses over a split (no gradients).
+pub fn evaluate_both(model: &GmIpc, split: &Split, opts: &TrainOptions, device: &Device) -> (f64, f64) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0xE7A1);
     let idx: Vec<usize> = (0..split.steps()).collect();
-    let (mut sum, mut n) = (0.0, 0usize);
+    let (mut total, mut sum, mut n) = (0.0, 0.0, 0usize);
     for chunk in idx.chunks(64) {
         let b = batch(split, chunk, opts, &mut rng, device);
-        sum += value(losses(model, &b, opts).1) * chunk.len() as f64;
+        let (t, i) = losses(model, &b, opts);
+        total += value(t) * chunk.len() as f64;
+        sum += value(i) * chunk.len() as f64;
         n += chunk.len();
     }
-    sum / n.max(1) as f64
+    (total / n.max(1) as f64, sum / n.max(1) as f64)
 }
 
 /// Trains a model; `progress` sees each epoch's log. Returns the best model by validation
@@ -310,7 +389,9 @@ pub fn train(
             lr = step_lr.base();
             model = optim.step(step_lr, model, grads);
         }
-        let val_inclusion = evaluate(&model.valid(), val, opts, device);
+        let (val_total, val_inclusion) = evaluate_both(&model.valid(), val, opts, device);
+        // A slot head trades inclusion against area: keep the epoch best at both.
+        let criterion = if matches!(model, GmIpc::Slots(_)) { val_total } else { val_inclusion };
         let seconds = start.elapsed().as_secs_f64();
         let log = EpochLog {
             epoch,
@@ -323,8 +404,8 @@ pub fn train(
         };
         progress(&log);
         logs.push(log);
-        if best.as_ref().is_none_or(|(b, _)| val_inclusion < *b) {
-            best = Some((val_inclusion, model.valid()));
+        if best.as_ref().is_none_or(|(b, _)| criterion < *b) {
+            best = Some((criterion, model.valid()));
             stale = 0;
         } else {
             stale += 1;

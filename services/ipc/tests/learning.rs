@@ -58,7 +58,47 @@ fn opts() -> TrainOptions {
 }
 
 fn arch() -> Architecture {
-    Architecture { components: 2, grid: GRID, fusion: 32, max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE }
+    Architecture {
+        components: 2,
+        grid: GRID,
+        fusion: 32,
+        max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
+        head: Default::default(),
+    }
+}
+
+fn slot_arch() -> Architecture {
+    Architecture { head: gmipc_ipc::model::Head::Slots, ..arch() }
+}
+
+#[test]
+fn the_slot_head_learns_to_reach_behind_what_it_sees() {
+    let data = split(6, 0.0);
+    let device = Device::flex();
+    device.seed(3);
+    let o = TrainOptions { area: 0.05, keep: 0.2, learning_rate: 3e-3, ..opts() };
+    let untrained = evaluate(&GmIpc::new(&slot_arch(), &device), &data, &o, &device);
+    let (model, _) = train(&data, &data, &o, &slot_arch(), &device, |_| {}).unwrap();
+    let trained = evaluate(&model, &data, &o, &device);
+    assert!(untrained > 0.1, "the untrained head already covers the hidden part ({untrained})");
+    assert!(trained < 0.5 * untrained, "inclusion loss {untrained} -> {trained}");
+    // The footprint spans y 0.6..2.2 m, the map only 0.6..1.0: the served weight-averaged mean
+    // moved back towards the footprint's middle (1.4 m).
+    let out = outputs(&model, &device);
+    let (means, weights) = (&out[..3 * 4], &out[3 * 4 + 3 * 6..]);
+    let (mut wy, mut w) = (0.0, 0.0);
+    for k in 0..2 {
+        wy += weights[k] * means[2 * k + 1];
+        w += weights[k];
+    }
+    assert!(wy / w > 1.05, "mean y {} (visible strip centre 0.8)", wy / w);
+    // And it saves and reloads to the same outputs.
+    let d = dir("slots");
+    let path = d.join("m.safetensors");
+    persist::save(&model, &ModelInfo { architecture: slot_arch(), ..info() }, &path).unwrap();
+    let (back, _) = persist::load(&path, &device).unwrap();
+    assert_eq!(outputs(&back, &device), out);
+    std::fs::remove_dir_all(d).unwrap();
 }
 
 #[test]

@@ -1,0 +1,231 @@
+//! The anchored GM-IPC head: every perceived cluster of the map (crate::slots) is a slot with
+//! `PER_SLOT` components. A shared MLP reads the slot's features (in its view frame) and the
+//! robot state and gives each component an offset from the cluster's centroid of up to
+//! `MAX_OFFSET` metres (so it can sit over the hidden seat or the far wing of a sofa), a
+//! covariance g * (the cluster's moment) + L L^T + ridge in the view frame, and a weight. Every
+//! size is bounded smoothly (sigmoids), never clamped, so the area terms keep a gradient.
+//!
+//! Why: the attention head's means stayed within 0.5 m of the centre of the cells it attended
+//! to and one component could span several pieces of furniture, so only huge covariances could
+//! cover what the camera did not see (docs/RESULTS.md, session 5).
+
+use burn::nn::{Linear, LinearConfig, Relu};
+use burn::prelude::*;
+use burn::tensor::activation::sigmoid;
+
+use crate::losses::MixtureTensors;
+use crate::model::{Architecture, RIDGE, STATE_FEATURES};
+use crate::slots::{Pose, SLOT_FEATURES, Slot, extract};
+
+/// Components per slot: an L-shaped cluster needs two.
+pub const PER_SLOT: usize = 2;
+/// Largest offset of a mean from its cluster's centroid, per view-frame axis (m).
+const MAX_OFFSET: f64 = 2.5;
+/// Largest gain on the cluster's own moment, and largest Cholesky diagonal (m).
+const MAX_GAIN: f64 = 3.0;
+const MAX_FACTOR: f64 = 2.0;
+const MIN_FACTOR: f64 = 0.02;
+/// Shifts the initial factors to about 0.26 m instead of 1 m.
+const FACTOR_BIAS: f64 = 2.0;
+/// Raw outputs per component: two offsets, gain, three Cholesky entries, weight.
+const RAW: usize = 7;
+/// Where an empty slot's components sit: far outside the arena, tiny, weight ~0.
+const PARKED: f32 = 50.0;
+
+#[derive(Module, Debug)]
+pub struct SlotNet {
+    input: Linear,
+    hidden: Linear,
+    /// A mean-pooled summary of every slot of the map joins each slot's own features.
+    context: Linear,
+    out: Linear,
+    relu: Relu,
+    slots: usize,
+}
+
+/// The slots of one batch as constant tensors, and the clusters they came from.
+pub struct SlotInputs {
+    pub slots: Vec<Vec<Slot>>,
+    features: Tensor<3>,
+    mask: Tensor<3>,
+    anchor: Tensor<3>,
+    axis: Tensor<3>,
+    moment: Tensor<3>,
+    /// 1 for each component of an occupied slot: [B, K].
+    pub component_mask: Tensor<2>,
+}
+
+/// The pose the state features encode (model::state_features).
+pub fn pose_of(f: &[f32]) -> Pose {
+    Pose {
+        position: [f[0] as f64 * 5.0, f[1] as f64 * 5.0],
+        velocity: [f[2] as f64 * 0.4, f[3] as f64 * 0.4],
+        heading: (f[7] as f64).atan2(f[6] as f64),
+    }
+}
+
+impl SlotNet {
+    pub fn new(arch: &Architecture, device: &Device) -> Self {
+        let h = arch.fusion;
+        let inputs = SLOT_FEATURES + STATE_FEATURES;
+        Self {
+            input: LinearConfig::new(inputs, h).init(device),
+            hidden: LinearConfig::new(2 * h, h).init(device),
+            context: LinearConfig::new(h, h).init(device),
+            out: LinearConfig::new(h, RAW * PER_SLOT).init(device),
+            relu: Relu::new(),
+            slots: arch.components.div_ceil(PER_SLOT),
+        }
+    }
+
+    pub fn components(&self) -> usize {
+        self.slots * PER_SLOT
+    }
+
+    /// The slots of every map of a batch (maps [B, 1, G, G], state features [B, 8]).
+    pub fn inputs(&self, maps: &Tensor<4>, states: &Tensor<2>) -> SlotInputs {
+        let [b, _, g, _] = maps.dims();
+        let device = maps.device();
+        let cells: Vec<f32> =
+            maps.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+        let st: Vec<f32> =
+            states.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+        let (s, k) = (self.slots, self.components());
+        let mut feats = vec![0f32; b * s * (SLOT_FEATURES + STATE_FEATURES)];
+        let mut mask = vec![0f32; b * s];
+        let mut anchor = vec![PARKED; b * k * 2];
+        let mut axis = vec![0f32; b * k * 2];
+        let mut moment = vec![0f32; b * k * 3];
+        let mut cmask = vec![0f32; b * k];
+        let mut all = Vec::with_capacity(b);
+        let mut map = vec![0u8; g * g];
+        for n in 0..b {
+            let state =
+                st.get(n * STATE_FEATURES..(n + 1) * STATE_FEATURES).unwrap_or(&[0.0; STATE_FEATURES]);
+            for (d, &v) in map.iter_mut().zip(cells.get(n * g * g..(n + 1) * g * g).unwrap_or(&[])) {
+                *d = u8::from(v > 0.5);
+            }
+            let pose = pose_of(state);
+            let found = extract(&map, g, &pose, s);
+            for c in 0..k {
+                axis[(n * k + c) * 2] = 1.0;
+            }
+            for (j, slot) in found.iter().enumerate() {
+                let f = &mut feats[(n * s + j) * (SLOT_FEATURES + STATE_FEATURES)..]
+                    [..SLOT_FEATURES + STATE_FEATURES];
+                f[..SLOT_FEATURES].copy_from_slice(&slot.features(&pose, found.len()));
+                f[SLOT_FEATURES..].copy_from_slice(state);
+                mask[n * s + j] = 1.0;
+                for c in 0..PER_SLOT {
+                    let i = n * k + j * PER_SLOT + c;
+                    anchor[2 * i..2 * i + 2].copy_from_slice(&slot.centroid.map(|v| v as f32));
+                    axis[2 * i..2 * i + 2].copy_from_slice(&slot.axis.map(|v| v as f32));
+                    moment[3 * i..3 * i + 3].copy_from_slice(&slot.moment.map(|v| v as f32));
+                    cmask[i] = 1.0;
+                }
+            }
+            all.push(found);
+        }
+        let t3 = |v: Vec<f32>, d: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v, d), &device);
+        SlotInputs {
+            slots: all,
+            features: t3(feats, [b, s, SLOT_FEATURES + STATE_FEATURES]),
+            mask: t3(mask, [b, s, 1]),
+            anchor: t3(anchor, [b, k, 2]),
+            axis: t3(axis, [b, k, 2]),
+            moment: t3(moment, [b, k, 3]),
+            component_mask: Tensor::from_data(TensorData::new(cmask, [b, k]), &device),
+        }
+    }
+
+    /// The mixture of a batch and the slots it was built on.
+    pub fn forward(&self, maps: Tensor<4>, states: Tensor<2>) -> (MixtureTensors, SlotInputs) {
+        let inp = self.inputs(&maps, &states);
+        let [b, s, _] = inp.features.dims();
+        let k = self.components();
+        let h = self.relu.forward(self.input.forward(inp.features.clone())) * inp.mask.clone();
+        // Mean over the occupied slots of the map: what else is there.
+        let count = inp.mask.clone().sum_dim(1).clamp_min(1.0);
+        let pooled = self.relu.forward(self.context.forward(h.clone().sum_dim(1) / count));
+        let [_, _, width] = h.dims();
+        let h = self.relu.forward(self.hidden.forward(Tensor::cat(vec![h, pooled.expand([b, s, width])], 2)));
+        let raw = self.out.forward(h).reshape([b, k, RAW]);
+        let r = |i: usize| raw.clone().slice([0..b, 0..k, i..i + 1]);
+        let c = |t: &Tensor<3>, i: usize| t.clone().slice([0..b, 0..k, i..i + 1]);
+        let (ux, uy) = (c(&inp.axis, 0), c(&inp.axis, 1));
+        let along = r(0).tanh() * MAX_OFFSET;
+        let across = r(1).tanh() * MAX_OFFSET;
+        let mx = c(&inp.anchor, 0) + ux.clone() * along.clone() - uy.clone() * across.clone();
+        let my = c(&inp.anchor, 1) + uy.clone() * along + ux.clone() * across;
+        let gain = sigmoid(r(2)) * MAX_GAIN;
+        let l11 = sigmoid(r(3) - FACTOR_BIAS) * MAX_FACTOR + MIN_FACTOR;
+        let l21 = r(4).tanh();
+        let l22 = sigmoid(r(5) - FACTOR_BIAS) * MAX_FACTOR + MIN_FACTOR;
+        // Sigma' in the view frame, then R Sigma' R^T with R = [axis, axis turned left].
+        let a = gain.clone() * c(&inp.moment, 0) + l11.clone().powi_scalar(2) + RIDGE;
+        let ab = gain.clone() * c(&inp.moment, 1) + l11 * l21.clone();
+        let bb = gain * c(&inp.moment, 2) + l21.powi_scalar(2) + l22.powi_scalar(2) + RIDGE;
+        let (uxx, uyy, uxy) = (ux.clone().powi_scalar(2), uy.clone().powi_scalar(2), ux * uy);
+        let xx = uxx.clone() * a.clone() - uxy.clone() * ab.clone() * 2.0 + uyy.clone() * bb.clone();
+        let xy = uxy.clone() * (a.clone() - bb.clone()) + (uxx.clone() - uyy.clone()) * ab.clone();
+        let yy = uyy * a + uxy * ab * 2.0 + uxx * bb;
+        let weights = (sigmoid(r(6)).reshape([b, k]) * inp.component_mask.clone()).clamp(1e-6, 1.0);
+        let mixture = MixtureTensors {
+            means: Tensor::cat(vec![mx, my], 2),
+            covs: Tensor::cat(vec![xx, xy, yy], 2),
+            weights,
+        };
+        (mixture, inp)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{GmIpc, Head, state_features};
+
+    fn arch() -> Architecture {
+        Architecture { components: 4, grid: 64, fusion: 16, max_trace: 1.0, head: Head::Slots }
+    }
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f64> {
+        t.into_data().try_into_vec_as::<f64>().unwrap()
+    }
+
+    #[test]
+    fn components_sit_on_their_clusters_and_empty_slots_are_parked() {
+        let device = Device::flex();
+        let net = SlotNet::new(&arch(), &device);
+        let g = 64;
+        // One 8 x 2 cell bar at about (0, 2) m seen by a robot at (0, -4) looking along +y.
+        let mut map = vec![0f32; g * g];
+        for i in 28..36 {
+            for j in 44..46 {
+                map[j * g + i] = 1.0;
+            }
+        }
+        let state = state_features(&[0.0, -4.0, 0.0, 0.3, 0.0, 4.0, std::f32::consts::FRAC_PI_2]);
+        let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), &device);
+        let states = Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), &device);
+        let (m, inputs) = net.forward(maps, states);
+        assert_eq!(inputs.slots[0].len(), 1);
+        let (means, covs, weights) = (values(m.means), values(m.covs), values(m.weights));
+        assert_eq!(weights.len(), 4);
+        // The first slot's two components: within MAX_OFFSET of the centroid, positive definite.
+        let c = inputs.slots[0][0].centroid;
+        for k in 0..2 {
+            let d = ((means[2 * k] - c[0]).powi(2) + (means[2 * k + 1] - c[1]).powi(2)).sqrt();
+            assert!(d <= MAX_OFFSET * 2f64.sqrt() + 1e-6, "component {k} is {d} m away");
+            let [xx, xy, yy] = [covs[3 * k], covs[3 * k + 1], covs[3 * k + 2]];
+            assert!(xx > 0.0 && xx * yy - xy * xy > 0.0, "{xx} {xy} {yy}");
+            assert!(weights[k] > 0.01, "{}", weights[k]);
+        }
+        // The empty slot: weight ~0 (never served), far outside the arena.
+        for k in 2..4 {
+            assert!(weights[k] < 1e-5, "{}", weights[k]);
+            assert!(means[2 * k] > 40.0, "{}", means[2 * k]);
+        }
+        // The same through the GmIpc enum.
+        assert_eq!(GmIpc::new(&arch(), &device).components(), 4);
+    }
+}

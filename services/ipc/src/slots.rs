@@ -1,0 +1,241 @@
+//! Slots of the anchored GM-IPC head: the perceived clusters of an occupancy map, each described
+//! in its view frame (origin at the cluster's centroid, first axis along the ray from the robot,
+//! second axis to its left), so the network can place components where the hidden part of an
+//! obstacle is (behind what the camera saw) instead of growing one ellipse over the arena.
+//!
+//! Plain CPU code: clustering is not differentiable and needs none of burn; the network reads
+//! the features and frames as constant inputs.
+
+/// Occupied cells closer than this (in cells, Chebyshev) belong to one cluster: a one-cell gap
+/// left by dropout or a thin leg does not split a piece of furniture.
+pub const LINK_CELLS: i64 = 2;
+/// Features per slot (see `Slot::features`).
+pub const SLOT_FEATURES: usize = 18;
+/// Camera half field of view (rad) and range (m), for the in-view feature.
+const HALF_FOV: f64 = std::f64::consts::FRAC_PI_4;
+const RANGE: f64 = 6.0;
+const ARENA_HALF: f64 = 5.0;
+
+/// One perceived cluster in the world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Slot {
+    pub centroid: [f64; 2],
+    /// Unit vector from the robot to the centroid (the view frame's first axis).
+    pub axis: [f64; 2],
+    /// Second central moment in the view frame (along, cross, lateral), cells as squares (m^2).
+    pub moment: [f64; 3],
+    /// Extent of the cells in the view frame relative to the centroid: min/max along, min/max
+    /// lateral (m), cell half-size included.
+    pub extent: [f64; 4],
+    pub cells: usize,
+    /// Fraction of its cells the camera sees from here (inside the field of view and range).
+    pub in_view: f64,
+    /// World bounding box of its cells (lo, hi), cell squares included.
+    pub bounds: ([f64; 2], [f64; 2]),
+    /// Centroid distance to the nearest other cluster (m), 5 without one.
+    pub neighbour: f64,
+}
+
+/// The robot pose the frames are taken from.
+#[derive(Debug, Clone, Copy)]
+pub struct Pose {
+    pub position: [f64; 2],
+    pub velocity: [f64; 2],
+    pub heading: f64,
+}
+
+/// Clusters of the occupied cells of a `g` x `g` map over [-5, 5]^2 (row-major, x fastest),
+/// largest in-view support first, at most `max` of them.
+pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
+    let cs = 2.0 * ARENA_HALF / g as f64;
+    let centre =
+        |c: usize| [-ARENA_HALF + ((c % g) as f64 + 0.5) * cs, -ARENA_HALF + ((c / g) as f64 + 0.5) * cs];
+    let mut label = vec![u32::MAX; cells.len()];
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..cells.len().min(g * g) {
+        if cells[start] == 0 || label[start] != u32::MAX {
+            continue;
+        }
+        let id = groups.len() as u32;
+        label[start] = id;
+        stack.push(start);
+        let mut members = Vec::new();
+        while let Some(c) = stack.pop() {
+            members.push(c);
+            let (i, j) = ((c % g) as i64, (c / g) as i64);
+            for dj in -LINK_CELLS..=LINK_CELLS {
+                for di in -LINK_CELLS..=LINK_CELLS {
+                    let (ni, nj) = (i + di, j + dj);
+                    if ni < 0 || nj < 0 || ni >= g as i64 || nj >= g as i64 {
+                        continue;
+                    }
+                    let n = nj as usize * g + ni as usize;
+                    if cells[n] != 0 && label[n] == u32::MAX {
+                        label[n] = id;
+                        stack.push(n);
+                    }
+                }
+            }
+        }
+        groups.push(members);
+    }
+    let heading = [pose.heading.cos(), pose.heading.sin()];
+    let mut slots: Vec<Slot> = groups
+        .iter()
+        .map(|members| {
+            let n = members.len() as f64;
+            let pts: Vec<[f64; 2]> = members.iter().map(|&c| centre(c)).collect();
+            let c = pts.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
+            let ray = [c[0] - pose.position[0], c[1] - pose.position[1]];
+            let len = (ray[0] * ray[0] + ray[1] * ray[1]).sqrt();
+            let axis = if len > 1e-6 { [ray[0] / len, ray[1] / len] } else { heading };
+            let (mut m, mut ext) = ([0.0; 3], [f64::MAX, f64::MIN, f64::MAX, f64::MIN]);
+            let mut seen = 0usize;
+            let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+            for p in &pts {
+                let d = [p[0] - c[0], p[1] - c[1]];
+                let (a, b) = (d[0] * axis[0] + d[1] * axis[1], -d[0] * axis[1] + d[1] * axis[0]);
+                m = [m[0] + a * a / n, m[1] + a * b / n, m[2] + b * b / n];
+                ext = [ext[0].min(a), ext[1].max(a), ext[2].min(b), ext[3].max(b)];
+                for k in 0..2 {
+                    lo[k] = lo[k].min(p[k] - cs / 2.0);
+                    hi[k] = hi[k].max(p[k] + cs / 2.0);
+                }
+                let r = [p[0] - pose.position[0], p[1] - pose.position[1]];
+                let dist = (r[0] * r[0] + r[1] * r[1]).sqrt();
+                let cos = (r[0] * heading[0] + r[1] * heading[1]) / dist.max(1e-9);
+                seen += usize::from(dist <= RANGE && cos >= HALF_FOV.cos());
+            }
+            let square = cs * cs / 12.0;
+            let h = cs / 2.0;
+            Slot {
+                centroid: c,
+                axis,
+                moment: [m[0] + square, m[1], m[2] + square],
+                extent: [ext[0] - h, ext[1] + h, ext[2] - h, ext[3] + h],
+                cells: members.len(),
+                in_view: seen as f64 / n,
+                bounds: (lo, hi),
+                neighbour: 5.0,
+            }
+        })
+        .collect();
+    for i in 0..slots.len() {
+        let ci = slots[i].centroid;
+        let near = slots
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, s)| ((s.centroid[0] - ci[0]).powi(2) + (s.centroid[1] - ci[1]).powi(2)).sqrt())
+            .fold(5.0f64, f64::min);
+        slots[i].neighbour = near;
+    }
+    // Most seen first: the clusters the camera sees now are the ones V_t asks to bound.
+    slots.sort_by(|a, b| {
+        let (sa, sb) = (a.in_view * a.cells as f64, b.in_view * b.cells as f64);
+        sb.total_cmp(&sa).then(b.cells.cmp(&a.cells)).then(a.centroid[0].total_cmp(&b.centroid[0]))
+    });
+    slots.truncate(max);
+    slots
+}
+
+impl Slot {
+    /// The network's input for this slot: every length in metres, every direction in the view
+    /// frame (so the features do not change when the whole scene turns about the robot).
+    pub fn features(&self, pose: &Pose, clusters: usize) -> [f32; SLOT_FEATURES] {
+        let [ux, uy] = self.axis;
+        let ray = [self.centroid[0] - pose.position[0], self.centroid[1] - pose.position[1]];
+        let dist = (ray[0] * ray[0] + ray[1] * ray[1]).sqrt();
+        let (hc, hs) = (pose.heading.cos(), pose.heading.sin());
+        // Bearing of the cluster relative to the heading.
+        let (bc, bs) = (ux * hc + uy * hs, uy * hc - ux * hs);
+        let v = pose.velocity;
+        let [sa, sab, sb] = self.moment;
+        [
+            (dist / ARENA_HALF) as f32,
+            bc as f32,
+            bs as f32,
+            ((1.0 + self.cells as f64).ln() / 5.0) as f32,
+            sa.sqrt() as f32,
+            (sab / (sa * sb).sqrt().max(1e-9)) as f32,
+            sb.sqrt() as f32,
+            self.extent[0] as f32,
+            self.extent[1] as f32,
+            self.extent[2] as f32,
+            self.extent[3] as f32,
+            self.in_view as f32,
+            (self.centroid[0] / ARENA_HALF) as f32,
+            (self.centroid[1] / ARENA_HALF) as f32,
+            ((v[0] * ux + v[1] * uy) / 0.4) as f32,
+            ((-v[0] * uy + v[1] * ux) / 0.4) as f32,
+            (clusters as f64 / 4.0) as f32,
+            (self.neighbour / ARENA_HALF) as f32,
+        ]
+    }
+
+    /// True when a world point lies within `margin` of the cluster's bounding box.
+    pub fn near(&self, p: [f64; 2], margin: f64) -> bool {
+        let (lo, hi) = self.bounds;
+        p[0] >= lo[0] - margin && p[0] <= hi[0] + margin && p[1] >= lo[1] - margin && p[1] <= hi[1] + margin
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn map(g: usize, cells: &[(usize, usize)]) -> Vec<u8> {
+        let mut m = vec![0u8; g * g];
+        for &(i, j) in cells {
+            m[j * g + i] = 1;
+        }
+        m
+    }
+
+    fn pose(x: f64, y: f64, heading: f64) -> Pose {
+        Pose { position: [x, y], velocity: [0.0, 0.0], heading }
+    }
+
+    #[test]
+    fn gaps_of_one_cell_join_wider_gaps_split() {
+        let g = 32;
+        // Two cells one empty cell apart, and a third four cells away.
+        let m = map(g, &[(10, 10), (12, 10), (16, 10)]);
+        let s = extract(&m, g, &pose(0.0, -4.0, std::f64::consts::FRAC_PI_2), 8);
+        assert_eq!(s.len(), 2);
+        let sizes: Vec<usize> = s.iter().map(|s| s.cells).collect();
+        assert!(sizes.contains(&2) && sizes.contains(&1), "{sizes:?}");
+    }
+
+    #[test]
+    fn the_view_frame_points_from_the_robot_and_a_wall_across_it_is_lateral() {
+        let g = 64;
+        // A horizontal bar of cells straight ahead of a robot looking along +y.
+        let bar: Vec<(usize, usize)> = (20..44).map(|i| (i, 40)).collect();
+        let s = extract(&map(g, &bar), g, &pose(0.0, -4.0, std::f64::consts::FRAC_PI_2), 8);
+        assert_eq!(s.len(), 1);
+        let s = &s[0];
+        assert!((s.axis[0]).abs() < 1e-6 && (s.axis[1] - 1.0).abs() < 1e-6, "{:?}", s.axis);
+        // Long across the ray, thin along it.
+        assert!(s.moment[2] > 20.0 * s.moment[0], "{:?}", s.moment);
+        assert_eq!(s.in_view, 1.0);
+        let f = s.features(&pose(0.0, -4.0, std::f64::consts::FRAC_PI_2), 1);
+        assert!(f.iter().all(|v| v.is_finite()));
+        assert!((f[1] - 1.0).abs() < 1e-6, "straight ahead: {f:?}");
+    }
+
+    #[test]
+    fn clusters_behind_the_robot_are_out_of_view_and_sorted_last() {
+        let g = 64;
+        let ahead: Vec<(usize, usize)> = (30..34).map(|i| (i, 50)).collect();
+        let behind: Vec<(usize, usize)> = (20..40).map(|i| (i, 10)).collect();
+        let cells: Vec<_> = ahead.iter().chain(&behind).copied().collect();
+        let s = extract(&map(g, &cells), g, &pose(0.0, 0.0, std::f64::consts::FRAC_PI_2), 8);
+        assert_eq!(s.len(), 2);
+        assert_eq!(s[0].in_view, 1.0);
+        assert_eq!(s[1].in_view, 0.0);
+        assert_eq!(extract(&map(g, &cells), g, &pose(0.0, 0.0, 1.57), 1).len(), 1);
+        assert!(extract(&vec![0; g * g], g, &pose(0.0, 0.0, 0.0), 8).is_empty());
+    }
+}
