@@ -18,6 +18,9 @@ use crate::scene_cmd::load_config;
 
 /// Hidden width of the slot head's MLP.
 const SLOT_HIDDEN: usize = 64;
+/// A slot head trained with the keep loss serves a cluster's components from this weight on:
+/// the keep head's decision boundary (more likely an obstacle in view than not).
+const SLOT_SERVE_WEIGHT: f64 = 0.5;
 
 #[derive(clap::Args)]
 pub struct DatagenArgs {
@@ -64,11 +67,15 @@ pub struct TrainArgs {
     head: String,
     /// Slot head: weight of the area penalty (sum of the tau-ellipse areas over the footprint
     /// area of V_t).
-    #[arg(long, default_value_t = 0.05, value_name = "W")]
+    #[arg(long, default_value_t = 0.1, value_name = "W")]
     area: f64,
     /// Slot head: weight of the keep/drop cross-entropy of each cluster's components.
-    #[arg(long, default_value_t = 0.2, value_name = "W")]
+    #[arg(long, default_value_t = 1.0, value_name = "W")]
     keep: f64,
+    /// Slot head: weight of the tail loss (ln of the scale the worst 5 % of each step's V_t
+    /// samples need, hinged at 1: what calibration ranks).
+    #[arg(long, default_value_t = 0.0, value_name = "W")]
+    tail: f64,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -237,6 +244,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         ("--smoothing", args.smoothing),
         ("--area", Some(args.area)),
         ("--keep", Some(args.keep)),
+        ("--tail", Some(args.tail)),
     ] {
         if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) || (flag == "--smoothing" && v == Some(0.0)) {
             return Err(Failure::input(format!(
@@ -299,6 +307,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         smoothing: args.smoothing.unwrap_or(TrainOptions::default().smoothing),
         area: if head == Head::Slots { args.area } else { 0.0 },
         keep: if head == Head::Slots { args.keep } else { 0.0 },
+        tail: if head == Head::Slots { args.tail } else { 0.0 },
         ..TrainOptions::default()
     };
     if !(args.max_trace > 0.0 && args.max_trace.is_finite()) {
@@ -376,12 +385,13 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         val_inclusion: Some(best),
         cov_scale: 1.0,
         calibration: None,
+        serve_weight: (head == Head::Slots && opts.keep > 0.0).then_some(SLOT_SERVE_WEIGHT),
     };
     let info = if args.no_calibration {
         info
     } else {
         let tau = gmipc_planner::chi2_2(opts.rho);
-        let min_weight = shared_types::config::IpcConfig::default().min_weight;
+        let min_weight = info.serve_threshold(shared_types::config::IpcConfig::default().min_weight);
         let need = needed_scales(&model, &calib_split, tau, min_weight, &device);
         let c = calibrate(&need, args.calibration_quantile, args.calibration_epsilon).map_err(|e| {
             Failure::runtime(format!(

@@ -47,18 +47,36 @@ pub const SCENARIOS: [&str; 4] = ["chair", "sofa", "multi-sofa", "mixed"];
 /// two cores, docs/RESULTS.md has the measured time).
 struct Sizes {
     data_trials: usize,
+    /// Epochs of the slot-head (GM-IPC) and attention-head (Ellip) models.
     epochs: usize,
+    attention_epochs: usize,
     validity_trials: usize,
     nav_trials: usize,
-    /// `gmipc calibrate`: closed-loop trials per round, rounds at most, epsilon.
-    calibration: (usize, usize, f64),
+    /// `gmipc calibrate`: closed-loop trials per round, rounds at most, epsilon, miss target
+    /// (0: none; a few trials are too few for one).
+    calibration: (usize, usize, f64, f64),
 }
 
-const FULL: Sizes =
-    Sizes { data_trials: 60, epochs: 6, validity_trials: 20, nav_trials: 50, calibration: (10, 2, 0.02) };
+const FULL: Sizes = Sizes {
+    data_trials: 60,
+    epochs: 30,
+    attention_epochs: 6,
+    validity_trials: 20,
+    nav_trials: 50,
+    calibration: (10, 2, 0.02, 0.005),
+};
 // Two trials of a one-epoch model: epsilon 0.5 so that the chain runs, not a calibration.
-const QUICK: Sizes =
-    Sizes { data_trials: 2, epochs: 1, validity_trials: 1, nav_trials: 1, calibration: (2, 1, 0.5) };
+const QUICK: Sizes = Sizes {
+    data_trials: 2,
+    epochs: 1,
+    attention_epochs: 1,
+    validity_trials: 1,
+    nav_trials: 1,
+    calibration: (2, 1, 0.5, 0.0),
+};
+/// First seed of the DAgger round's data: apart from the oracle data's train, validation and
+/// calibration seeds (datagen's offsets from seed 0).
+const DAGGER_SEED: &str = "200";
 
 /// A model of the paper: (file stem, scenario its data comes from, K, extra train flags).
 /// GM-IPC has the slot head (four clusters of two components); the Ellip baselines are the
@@ -79,6 +97,8 @@ pub fn models() -> Vec<(String, &'static str, usize, Vec<&'static str>)> {
 
 /// Components of the GM-IPC models: K_MAX, two for each of four clusters.
 const GM_IPC_K: usize = 8;
+/// Epochs without a better validation loss before a slot-head training stops.
+const SLOT_PATIENCE: &str = "8";
 
 struct Job {
     name: String,
@@ -104,17 +124,47 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
                 vec![],
             ));
         }
+        // One DAgger round per scenario: a first GM-IPC network trained on the oracle's data
+        // drives the second data set, so every model also learns the states a learned set
+        // drives into (closed loop they differ from the oracle's: docs/RESULTS.md, session 5).
+        for s in SCENARIOS {
+            let (data, n, e) = (format!("{out}/data/{s}"), sizes.data_trials.to_string(), sizes.epochs.to_string());
+            let driver = format!("{out}/dagger/gm-ipc-{s}-round0.safetensors");
+            let k = GM_IPC_K.to_string();
+            let mut args = vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &driver];
+            if a.quick {
+                args.push("--no-calibration");
+            }
+            jobs.push(job(format!("train round-0 {s}"), &args, vec![format!("datagen {s}")]));
+            let dagger = format!("{out}/data/{s}-dagger");
+            jobs.push(job(
+                format!("datagen {s} dagger"),
+                &[
+                    "datagen", "--scenario", s, "--trials", &n, "--seed", DAGGER_SEED, "--driver", &driver, "--out",
+                    &dagger, "--force",
+                ],
+                vec![format!("train round-0 {s}")],
+            ));
+        }
         for (name, s, k, flags) in models() {
-            let (data, k, e) = (format!("{out}/data/{s}"), k.to_string(), sizes.epochs.to_string());
+            let (data, dagger) = (format!("{out}/data/{s}"), format!("{out}/data/{s}-dagger"));
+            let attention = flags.windows(2).any(|f| f == ["--head", "attention"]);
+            let e = if attention { sizes.attention_epochs } else { sizes.epochs }.to_string();
+            let k = k.to_string();
             let file = format!("{md}/{name}.safetensors");
-            let mut args = vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &file];
+            let mut args =
+                vec!["train", "--data", &data, "--data", &dagger, "--components", &k, "--epochs", &e, "--out", &file];
+            if !attention {
+                args.extend(["--patience", SLOT_PATIENCE]);
+            }
             if a.quick {
                 // Two calibration trials are too few for epsilon 0.02.
                 args.push("--no-calibration");
             }
             args.extend(flags.iter().copied());
-            jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s}")]));
-            let (trials, rounds, epsilon) = sizes.calibration;
+            jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s} dagger")]));
+            let (trials, rounds, epsilon, miss) = sizes.calibration;
+            let miss = miss.to_string();
             let (trials, rounds, epsilon) = (
                 a.calibration_trials.unwrap_or(trials).to_string(),
                 a.calibration_rounds.unwrap_or(rounds).to_string(),
@@ -134,6 +184,8 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
                     &rounds,
                     "--epsilon",
                     &epsilon,
+                    "--miss",
+                    &miss,
                 ],
                 vec![format!("train {name}")],
             ));

@@ -34,6 +34,7 @@ fn model_file(tag: &str) -> PathBuf {
         val_inclusion: None,
         cov_scale: 1.0,
         calibration: None,
+        serve_weight: None,
     };
     persist::save(&GmIpc::new(&arch, &device), &info, &path).unwrap();
     path

@@ -141,10 +141,12 @@ pub fn recalibrate(
         let mut c = calibrate_targets(&needs, req.point_quantile, req.epsilon, req.miss, MIN_FACTOR)?;
         c.method = "split conformal on closed-loop trials driven by the model";
         let factor = c.scale;
+        let history: Vec<[f64; 2]> =
+            rounds.iter().map(|r: &Round| [r.scale_in, r.scale_in * r.factor]).chain([[scale, scale * factor]]).collect();
         let round = Round {
             scale_in: scale,
             factor,
-            scale_out: scale * factor,
+            scale_out: next_scale(&history),
             goals: ga + gb,
             trials: req.seeds.clone().count(),
             calibration: c,
@@ -159,8 +161,38 @@ pub fn recalibrate(
     Ok((scale, rounds))
 }
 
+/// The next scale from the rounds so far, each (scale served, scale its trials needed). Larger
+/// sets keep the robot farther away, where views are easier, so the need falls as the served
+/// scale grows and plain updates (serve what the last round needed) can swing between two
+/// scales. Once two rounds bracket the fixed point (one needed more than it served, one less),
+/// the next scale is the secant root between the latest such pair; until then, the last need.
+pub fn next_scale(history: &[[f64; 2]]) -> f64 {
+    let Some(&[s, need]) = history.last() else { return 1.0 };
+    let gap = need - s;
+    let other = history.iter().rev().skip(1).find(|[si, ni]| (ni - si) * gap < 0.0);
+    match other {
+        Some(&[si, ni]) => {
+            let gi = ni - si;
+            s + gap * (si - s) / (gap - gi)
+        }
+        None => need,
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn rounds_that_bracket_the_fixed_point_meet_at_the_secant_root() {
+        use super::next_scale;
+        // Served 3.41, needed 2.71; served 2.71, needed 4.99: the root of need - served lies
+        // between, at 2.71 + 2.28 * 0.70 / 2.98.
+        let s = next_scale(&[[3.41, 2.71], [2.71, 4.99]]);
+        assert!((s - (2.71 + 2.28 * 0.70 / 2.98)).abs() < 1e-9, "{s}");
+        // No bracket yet: serve what the last round needed.
+        assert_eq!(next_scale(&[[1.0, 2.0], [2.0, 3.0]]), 3.0);
+        assert_eq!(next_scale(&[[2.0, 3.0]]), 3.0);
+    }
+
     use shared_types::Component;
 
     use super::*;

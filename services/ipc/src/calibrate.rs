@@ -31,14 +31,14 @@ pub struct Calibration {
     pub uncoverable: usize,
     /// Steps where nothing was served (an empty map: a perception miss no scale can fix),
     /// counted apart and left out of the ranking, so they do not inflate every set.
-    #[serde(default)]
     pub nothing_served: usize,
     /// The conformal-risk-control target on the mean missed fraction of V_t, when one was set,
     /// and the scale it alone asked for.
-    #[serde(default)]
     pub miss_target: Option<f64>,
-    #[serde(default)]
     pub risk_scale: Option<f64>,
+    /// The served steps' scores (the scale each needs) at 50, 90, 95, 98 and 99 %: how heavy
+    /// the tail is that sets the scale.
+    pub score_quantiles: [f64; 5],
     /// On the calibration split, before and after scaling: mean inclusion and the fraction of
     /// steps with inclusion >= point_quantile.
     pub inclusion_before: f64,
@@ -202,7 +202,15 @@ pub fn calibrate_targets(
             ((uncoverable + 1) as f64 / (n + 1) as f64 * 1e4).ceil() / 1e4
         ));
     }
+    let at = |q: f64| scores[((q * n as f64).ceil() as usize).clamp(1, n) - 1];
+    let score_quantiles = [0.5, 0.9, 0.95, 0.98, 0.99].map(at);
     let risk = match miss {
+        Some(alpha) if 1.0 / (n + 1) as f64 > alpha => {
+            return Err(format!(
+                "{n} served calibration steps are too few for a miss target of {alpha}: need at least {} (or no miss target)",
+                (1.0 / alpha - 1.0).ceil() as usize
+            ));
+        }
         Some(alpha) => Some(risk_scale(need, alpha).ok_or_else(|| {
             format!("no finite scale brings the mean missed fraction of the {n} served steps under {alpha}")
         })?),
@@ -222,6 +230,7 @@ pub fn calibrate_targets(
         nothing_served,
         miss_target: miss,
         risk_scale: risk,
+        score_quantiles,
         inclusion_before,
         valid_before,
         inclusion_after,
@@ -298,5 +307,8 @@ mod tests {
         let t = calibrate_targets(&need, 0.95, 0.1, Some(0.05), 0.0).unwrap();
         assert_eq!(t.scale, t.conformal_scale.max(c));
         assert!(calibrate_targets(&need, 0.95, 0.1, Some(1.5), 0.0).is_err());
+        // 100 steps cannot show a mean miss under 1 / 101.
+        let e = calibrate_targets(&need, 0.95, 0.1, Some(0.005), 0.0).unwrap_err();
+        assert!(e.contains("too few") && e.contains("199"), "{e}");
     }
 }

@@ -95,6 +95,19 @@ pub fn empty(
     masked_mean(p_union.clamp_min(0.0).powf_scalar(gamma) * log_not.neg(), mask)
 }
 
+/// The tail that split-conformal calibration ranks (slot heads): per step, the mean of the
+/// largest `frac` of the V_t samples' needed scales (d^2 / tau to the nearest component whose
+/// `present` [B, K] is 1), hinged in log space at 1: zero when that tail is covered as trained,
+/// ln(scale) otherwise. It pushes on the samples that would set the calibrated scale.
+pub fn tail(m: &MixtureTensors, points: Tensor<3>, mask: Tensor<2>, present: Tensor<2>, tau: f64, frac: f64) -> Tensor<1> {
+    let [b, p, _] = points.dims();
+    let k = m.weights.dims()[1];
+    let absent = (present.neg() + 1.0).reshape([b, 1, k]) * 1e4;
+    let need = (mahalanobis(m, points) / tau + absent).min_dim(2).reshape([b, p]) * mask;
+    let top = ((p as f64 * frac).ceil() as usize).clamp(1, p);
+    need.topk(top, 1).mean_dim(1).reshape([b]).clamp_min(1.0).log()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,6 +220,23 @@ mod tests {
         ] {
             assert!(v.is_finite(), "{v}");
         }
+    }
+
+    #[test]
+    fn tail_by_hand() {
+        let d = dev();
+        // Unit component at the origin, tau 1: samples at distance 0.5, 1, 2 and 3 need 0.25, 1,
+        // 4 and 9. frac 0.5 -> the top two: (4 + 9) / 2 = 6.5 -> ln 6.5.
+        let pts = t3(vec![0.5, 0.0, 1.0, 0.0, 2.0, 0.0, 3.0, 0.0], [1, 4, 2], &d);
+        let mask = t2(vec![1.0; 4], [1, 4], &d);
+        let present = t2(vec![1.0], [1, 1], &d);
+        let got = scalar(tail(&unit(1.0, &d), pts.clone(), mask.clone(), present, 1.0, 0.5));
+        assert!((got - 6.5f64.ln()).abs() < 1e-5, "{got}");
+        // Covered tail: zero. An absent component covers nothing.
+        let inside = t3(vec![0.1, 0.0, 0.2, 0.0], [1, 2, 2], &d);
+        let m2 = t2(vec![1.0; 2], [1, 2], &d);
+        assert_eq!(scalar(tail(&unit(1.0, &d), inside.clone(), m2.clone(), t2(vec![1.0], [1, 1], &d), 1.0, 0.5)), 0.0);
+        assert!(scalar(tail(&unit(1.0, &d), inside, m2, t2(vec![0.0], [1, 1], &d), 1.0, 0.5)) > 9.0);
     }
 
     /// Central differences against autodiff for all three losses w.r.t. means and covariances.

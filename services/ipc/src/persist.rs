@@ -35,6 +35,18 @@ pub struct ModelInfo {
     /// How `cov_scale` was found, when it was.
     #[serde(default)]
     pub calibration: Option<serde_json::Value>,
+    /// Components whose weight is below this are not served (with `ipc.min_weight`, the larger
+    /// counts). Slot heads learn their weights as the probability that the cluster is an
+    /// obstacle in view, so they serve from 0.5; files without it use `ipc.min_weight` alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub serve_weight: Option<f64>,
+}
+
+impl ModelInfo {
+    /// The weight a component needs to be served under `config_min_weight`.
+    pub fn serve_threshold(&self, config_min_weight: f64) -> f64 {
+        self.serve_weight.map_or(config_min_weight, |w| w.max(config_min_weight))
+    }
 }
 
 fn unit_scale() -> f64 {
@@ -80,6 +92,9 @@ pub fn load_info(weights: &Path) -> Result<ModelInfo, String> {
         || !(a.max_trace > 0.0 && a.max_trace.is_finite())
     {
         return Err(format!("{}: architecture {a:?} is not one this gmipc builds", side.display()));
+    }
+    if info.serve_weight.is_some_and(|w| !(0.0..1.0).contains(&w)) {
+        return Err(format!("{}: serve_weight {:?} must lie in [0, 1)", side.display(), info.serve_weight));
     }
     if !(info.cov_scale.is_finite() && info.cov_scale > 0.0 && info.cov_scale <= 1e4) {
         return Err(format!(

@@ -19,6 +19,8 @@ struct Learned {
     device: burn::prelude::Device,
     grid: usize,
     cov_scale: f64,
+    /// The sidecar's serve_weight, if any.
+    serve_weight: Option<f64>,
     input: Vec<f32>,
 }
 
@@ -27,7 +29,14 @@ impl Learned {
         let device = burn::prelude::Device::flex();
         let (model, info) = crate::persist::load(path, &device)?;
         let grid = info.architecture.grid;
-        Ok(Self { model, device, grid, cov_scale: info.cov_scale, input: vec![0.0; grid * grid] })
+        Ok(Self {
+            model,
+            device,
+            grid,
+            cov_scale: info.cov_scale,
+            serve_weight: info.serve_weight,
+            input: vec![0.0; grid * grid],
+        })
     }
 
     fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
@@ -200,7 +209,8 @@ impl Provider {
             (ProviderKind::Model(_), _) => {
                 let learned = self.learned.as_ref().expect("loaded in new");
                 let mut comps = learned.infer(header, cells);
-                comps.retain(|g| g.weight >= self.min_weight);
+                let least = learned.serve_weight.map_or(self.min_weight, |w| w.max(self.min_weight));
+                comps.retain(|g| g.weight >= least);
                 (comps, |g| g.weight)
             }
         };

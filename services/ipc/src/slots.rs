@@ -34,6 +34,8 @@ pub struct Slot {
     pub bounds: ([f64; 2], [f64; 2]),
     /// Centroid distance to the nearest other cluster (m), 5 without one.
     pub neighbour: f64,
+    /// Centres of its cells (m).
+    pub members: Vec<[f64; 2]>,
 }
 
 /// The robot pose the frames are taken from.
@@ -118,6 +120,7 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
                 in_view: seen as f64 / n,
                 bounds: (lo, hi),
                 neighbour: 5.0,
+                members: pts,
             }
         })
         .collect();
@@ -174,10 +177,15 @@ impl Slot {
         ]
     }
 
-    /// True when a world point lies within `margin` of the cluster's bounding box.
+    /// True when a world point lies within `margin` of a cell centre of the cluster (its
+    /// bounding box first, which rejects most points at once).
     pub fn near(&self, p: [f64; 2], margin: f64) -> bool {
         let (lo, hi) = self.bounds;
-        p[0] >= lo[0] - margin && p[0] <= hi[0] + margin && p[1] >= lo[1] - margin && p[1] <= hi[1] + margin
+        if p[0] < lo[0] - margin || p[0] > hi[0] + margin || p[1] < lo[1] - margin || p[1] > hi[1] + margin {
+            return false;
+        }
+        let m2 = margin * margin;
+        self.members.iter().any(|c| (c[0] - p[0]).powi(2) + (c[1] - p[1]).powi(2) <= m2)
     }
 }
 
@@ -223,6 +231,10 @@ mod tests {
         let f = s.features(&pose(0.0, -4.0, std::f64::consts::FRAC_PI_2), 1);
         assert!(f.iter().all(|v| v.is_finite()));
         assert!((f[1] - 1.0).abs() < 1e-6, "straight ahead: {f:?}");
+        // Near a cell, not merely inside the bounding box.
+        let c = s.members[0];
+        assert!(s.near([c[0], c[1] + 0.2], 0.3));
+        assert!(!s.near([c[0], c[1] + 0.4], 0.3));
     }
 
     #[test]

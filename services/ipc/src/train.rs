@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::dataset::Split;
-use crate::losses::{MixtureTensors, empty, inclusion, nll};
+use crate::losses::{MixtureTensors, empty, inclusion, nll, tail};
 use crate::model::{Architecture, GmIpc, STATE_FEATURES, state_features};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -44,9 +44,17 @@ pub struct TrainOptions {
     pub area: f64,
     #[serde(default)]
     pub keep: f64,
+    /// Slot heads only: weight of the tail loss (losses::tail) on the top `TAIL_FRACTION` of
+    /// each step's V_t samples.
+    #[serde(default)]
+    pub tail: f64,
 }
 
-/// A slot whose cluster has V_t within this of its bounding box is a real obstacle (m).
+/// The tail loss looks at this fraction of each step's samples: a step is valid with 95 % of
+/// V_t covered.
+pub const TAIL_FRACTION: f64 = 0.05;
+
+/// A slot whose cluster has V_t within this of a cell centre is a real obstacle (m).
 pub const KEEP_MARGIN: f64 = 0.3;
 /// Footprint area of one V_t sample (m^2): the default lattice spacing squared.
 const SAMPLE_AREA: f32 = 0.025 * 0.025;
@@ -72,6 +80,7 @@ impl Default for TrainOptions {
             augment_shift: 16,
             area: 0.0,
             keep: 0.0,
+            tail: 0.0,
         }
     }
 }
@@ -267,6 +276,10 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
         }
         if opts.keep > 0.0 {
             total = total + keep_loss(&m, inputs, b).mean() * opts.keep;
+        }
+        if opts.tail > 0.0 {
+            let t = tail(&m, b.points.clone(), b.point_mask.clone(), inputs.component_mask.clone(), tau, TAIL_FRACTION);
+            total = total + t.mean() * opts.tail;
         }
     }
     if opts.alpha > 0.0 {

@@ -138,6 +138,7 @@ fn info() -> ModelInfo {
         val_inclusion: None,
         cov_scale: 1.0,
         calibration: None,
+        serve_weight: None,
     }
 }
 
