@@ -18,9 +18,10 @@ use crate::scene_cmd::load_config;
 
 /// Hidden width of the slot head's MLP.
 const SLOT_HIDDEN: usize = 64;
-/// A slot head trained with the keep loss serves a cluster's components from this weight on:
-/// the keep head's decision boundary (more likely an obstacle in view than not).
-const SLOT_SERVE_WEIGHT: f64 = 0.5;
+/// A slot head trained with the keep loss serves a cluster's components from this weight on.
+/// Below the keep head's decision boundary (0.5) on purpose: at 0.5, 3 % of the closed-loop
+/// steps of mixed had every cluster dropped while an obstacle was in view (docs/RESULTS.md).
+const SLOT_SERVE_WEIGHT: f64 = 0.25;
 
 #[derive(clap::Args)]
 pub struct DatagenArgs {

@@ -49,7 +49,7 @@ enum Command {
     /// Run one trial as four processes (sim, perception, ipc, planner) on an iceoryx2 bus.
     ///
     /// Lockstep by default (deterministic); --realtime steps at 1/dt. Writes summary.json,
-    /// steps.csv, pids.json, trajectory.png and logs/ into --out, and prints the latency table.
+    /// steps.csv, pids.json, trajectory.png, snapshots.png (six steps: that step's map and ellipses) and logs/ into --out, and prints the latency table.
     /// If a stage dies, names it, shows the end of its stderr and exits 1.
     Run(run::Args),
     /// Record training data: randomised trials of a scenario driven by the data-collection

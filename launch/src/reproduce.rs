@@ -28,15 +28,14 @@ pub struct Args {
     /// Jobs run at once.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
-    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 10; the shipped
-    /// models were calibrated with 30 at epsilon 0.01, see models/README.md).
+    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 12).
     #[arg(long, value_name = "N")]
     calibration_trials: Option<usize>,
-    /// Rounds at most of each `gmipc calibrate` (default 2).
+    /// Rounds at most of each `gmipc calibrate` (default 3).
     #[arg(long, value_name = "N")]
     calibration_rounds: Option<usize>,
     /// Epsilon of each `gmipc calibrate`: a new step should be valid with probability at
-    /// least 1 - EPSILON (default 0.02).
+    /// least 1 - EPSILON (default 0.025; the mean missed fraction of V_t is also held at 0.008).
     #[arg(long, value_name = "EPSILON")]
     calibration_epsilon: Option<f64>,
 }
@@ -63,7 +62,7 @@ const FULL: Sizes = Sizes {
     attention_epochs: 6,
     validity_trials: 20,
     nav_trials: 50,
-    calibration: (10, 2, 0.02, 0.005),
+    calibration: (12, 3, 0.025, 0.008),
 };
 // Two trials of a one-epoch model: epsilon 0.5 so that the chain runs, not a calibration.
 const QUICK: Sizes = Sizes {
@@ -128,10 +127,12 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
         // drives the second data set, so every model also learns the states a learned set
         // drives into (closed loop they differ from the oracle's: docs/RESULTS.md, session 5).
         for s in SCENARIOS {
-            let (data, n, e) = (format!("{out}/data/{s}"), sizes.data_trials.to_string(), sizes.epochs.to_string());
+            let (data, n, e) =
+                (format!("{out}/data/{s}"), sizes.data_trials.to_string(), sizes.epochs.to_string());
             let driver = format!("{out}/dagger/gm-ipc-{s}-round0.safetensors");
             let k = GM_IPC_K.to_string();
-            let mut args = vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &driver];
+            let mut args =
+                vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &driver];
             if a.quick {
                 args.push("--no-calibration");
             }
@@ -140,8 +141,18 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
             jobs.push(job(
                 format!("datagen {s} dagger"),
                 &[
-                    "datagen", "--scenario", s, "--trials", &n, "--seed", DAGGER_SEED, "--driver", &driver, "--out",
-                    &dagger, "--force",
+                    "datagen",
+                    "--scenario",
+                    s,
+                    "--trials",
+                    &n,
+                    "--seed",
+                    DAGGER_SEED,
+                    "--driver",
+                    &driver,
+                    "--out",
+                    &dagger,
+                    "--force",
                 ],
                 vec![format!("train round-0 {s}")],
             ));
@@ -152,8 +163,19 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
             let e = if attention { sizes.attention_epochs } else { sizes.epochs }.to_string();
             let k = k.to_string();
             let file = format!("{md}/{name}.safetensors");
-            let mut args =
-                vec!["train", "--data", &data, "--data", &dagger, "--components", &k, "--epochs", &e, "--out", &file];
+            let mut args = vec![
+                "train",
+                "--data",
+                &data,
+                "--data",
+                &dagger,
+                "--components",
+                &k,
+                "--epochs",
+                &e,
+                "--out",
+                &file,
+            ];
             if !attention {
                 args.extend(["--patience", SLOT_PATIENCE]);
             }

@@ -23,7 +23,8 @@ fn chair_copy(tag: &str) -> PathBuf {
 fn calibrate(model: &Path, extra: &[&str]) -> Output {
     Command::new(gmipc())
         .args(["calibrate", "--model", model.to_str().unwrap(), "--scenario", "chair", "--trials", "2"])
-        .args(["--rounds", "1", "--epsilon", "0.2"])
+        // Two trials are too few for the default miss target (it needs 199 served steps).
+        .args(["--rounds", "1", "--epsilon", "0.2", "--miss", "0"])
         .args(extra)
         .output()
         .unwrap()

@@ -44,7 +44,7 @@ pub struct Args {
     /// Steps before the trial counts as a timeout (default: run.max_steps, 500).
     #[arg(long)]
     steps: Option<u32>,
-    /// Output directory: summary.json, steps.csv, pids.json, trajectory.png, logs/.
+    /// Output directory: summary.json, steps.csv, pids.json, trajectory.png, snapshots.png, logs/.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
 }
@@ -104,7 +104,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", logs.display())))?;
     let config_path = args.out.join("config.toml");
     atomic_write(&config_path, config.to_toml().as_bytes()).map_err(io(&config_path))?;
-    for stale in ["summary.json", "steps.csv", "sim.json", "pids.json", "trajectory.png"] {
+    for stale in ["summary.json", "steps.csv", "sim.json", "pids.json", "trajectory.png", "snapshots.png"] {
         let _ = std::fs::remove_file(args.out.join(stale));
     }
 

@@ -141,8 +141,11 @@ pub fn recalibrate(
         let mut c = calibrate_targets(&needs, req.point_quantile, req.epsilon, req.miss, MIN_FACTOR)?;
         c.method = "split conformal on closed-loop trials driven by the model";
         let factor = c.scale;
-        let history: Vec<[f64; 2]> =
-            rounds.iter().map(|r: &Round| [r.scale_in, r.scale_in * r.factor]).chain([[scale, scale * factor]]).collect();
+        let history: Vec<[f64; 2]> = rounds
+            .iter()
+            .map(|r: &Round| [r.scale_in, r.scale_in * r.factor])
+            .chain([[scale, scale * factor]])
+            .collect();
         let round = Round {
             scale_in: scale,
             factor,

@@ -99,7 +99,14 @@ pub fn empty(
 /// largest `frac` of the V_t samples' needed scales (d^2 / tau to the nearest component whose
 /// `present` [B, K] is 1), hinged in log space at 1: zero when that tail is covered as trained,
 /// ln(scale) otherwise. It pushes on the samples that would set the calibrated scale.
-pub fn tail(m: &MixtureTensors, points: Tensor<3>, mask: Tensor<2>, present: Tensor<2>, tau: f64, frac: f64) -> Tensor<1> {
+pub fn tail(
+    m: &MixtureTensors,
+    points: Tensor<3>,
+    mask: Tensor<2>,
+    present: Tensor<2>,
+    tau: f64,
+    frac: f64,
+) -> Tensor<1> {
     let [b, p, _] = points.dims();
     let k = m.weights.dims()[1];
     let absent = (present.neg() + 1.0).reshape([b, 1, k]) * 1e4;
@@ -235,7 +242,10 @@ mod tests {
         // Covered tail: zero. An absent component covers nothing.
         let inside = t3(vec![0.1, 0.0, 0.2, 0.0], [1, 2, 2], &d);
         let m2 = t2(vec![1.0; 2], [1, 2], &d);
-        assert_eq!(scalar(tail(&unit(1.0, &d), inside.clone(), m2.clone(), t2(vec![1.0], [1, 1], &d), 1.0, 0.5)), 0.0);
+        assert_eq!(
+            scalar(tail(&unit(1.0, &d), inside.clone(), m2.clone(), t2(vec![1.0], [1, 1], &d), 1.0, 0.5)),
+            0.0
+        );
         assert!(scalar(tail(&unit(1.0, &d), inside, m2, t2(vec![0.0], [1, 1], &d), 1.0, 0.5)) > 9.0);
     }
 

@@ -1,5 +1,7 @@
-//! The GM-IPC network of paper Fig. 1(b): a shallow convolutional encoder over the occupancy
-//! map, a small MLP over the robot state, one fusion layer and three heads for the means, the
+//! The GM-IPC network with either head: `Head::Slots` (crate::slot_net, the GM-IPC default
+//! since session 5: components anchored to the perceived clusters) or `Head::Attention`, below
+//! (the Ellip baselines). The attention network is paper Fig. 1(b): a shallow convolutional
+//! encoder over the occupancy map, a small MLP over the robot state, one fusion layer and three heads for the means, the
 //! covariances (Cholesky factors with softplus diagonals plus a ridge, so every Sigma is
 //! strictly positive definite) and the weights (sigmoid, in (0, 1)).
 //!

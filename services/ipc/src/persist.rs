@@ -37,7 +37,7 @@ pub struct ModelInfo {
     pub calibration: Option<serde_json::Value>,
     /// Components whose weight is below this are not served (with `ipc.min_weight`, the larger
     /// counts). Slot heads learn their weights as the probability that the cluster is an
-    /// obstacle in view, so they serve from 0.5; files without it use `ipc.min_weight` alone.
+    /// obstacle in view and serve from 0.25; files without it use `ipc.min_weight` alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub serve_weight: Option<f64>,
 }
@@ -110,18 +110,22 @@ pub fn load(weights: &Path, device: &Device) -> Result<(GmIpc, ModelInfo), Strin
     let info = load_info(weights)?;
     let a = info.architecture;
     let bytes = std::fs::read(weights).map_err(|e| format!("cannot read {}: {e}", weights.display()))?;
-    // A fresh module each time: a failed load may have applied part of the file.
-    let mut model = GmIpc::new(&a, device);
-    let result = model
-        .load_from(&mut SafetensorsStore::from_bytes(Some(bytes)))
-        .map_err(|e| format!("{} is not a GM-IPC model of {a:?}: {e}", weights.display()))?;
-    if !result.missing.is_empty() || !result.errors.is_empty() {
-        return Err(format!(
-            "{}: missing {:?}, errors {:?}",
-            weights.display(),
-            result.missing,
-            result.errors
-        ));
-    }
+    // A fresh module each time: a failed load may have applied part of the file. Tensor names
+    // carry the head (`Slots.input.weight`); files of sessions 1-4 have the attention head's
+    // names without it (`conv1.weight`), so those are tried second.
+    let attempt = |skip: bool| {
+        let mut model = GmIpc::new(&a, device);
+        let store = &mut SafetensorsStore::from_bytes(Some(bytes.clone())).skip_enum_variants(skip);
+        match model.load_from(store) {
+            Ok(r) if r.missing.is_empty() && r.errors.is_empty() => Ok(model),
+            Ok(r) => Err(format!("{}: missing {:?}, errors {:?}", weights.display(), r.missing, r.errors)),
+            Err(e) => Err(format!("{} is not a GM-IPC model of {a:?}: {e}", weights.display())),
+        }
+    };
+    let model = match attempt(false) {
+        Ok(m) => m,
+        Err(e) if a.head == crate::model::Head::Attention => attempt(true).map_err(|_| e)?,
+        Err(e) => return Err(e),
+    };
     Ok((model, info))
 }

@@ -278,7 +278,14 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
             total = total + keep_loss(&m, inputs, b).mean() * opts.keep;
         }
         if opts.tail > 0.0 {
-            let t = tail(&m, b.points.clone(), b.point_mask.clone(), inputs.component_mask.clone(), tau, TAIL_FRACTION);
+            let t = tail(
+                &m,
+                b.points.clone(),
+                b.point_mask.clone(),
+                inputs.component_mask.clone(),
+                tau,
+                TAIL_FRACTION,
+            );
             total = total + t.mean() * opts.tail;
         }
     }

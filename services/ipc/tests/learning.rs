@@ -162,6 +162,30 @@ fn a_saved_model_reloads_to_identical_outputs() {
 }
 
 #[test]
+fn attention_models_of_earlier_sessions_load_without_the_head_in_their_tensor_names() {
+    use burn::store::{ModuleSnapshot, SafetensorsStore};
+    let device = Device::flex();
+    device.seed(6);
+    let model = GmIpc::new(&arch(), &device);
+    let before = outputs(&model, &device);
+    // Sessions 1-4 wrote `conv1.weight`, not `Attention.conv1.weight`.
+    let mut store = SafetensorsStore::from_bytes(None).skip_enum_variants(true);
+    model.save_into(&mut store).unwrap();
+    let bytes = store.get_bytes().unwrap();
+    let d = dir("plain-names");
+    let path = d.join("old.safetensors");
+    std::fs::write(&path, &bytes).unwrap();
+    persist::save_info(&info(), &path).unwrap();
+    let (loaded, _) = persist::load(&path, &device).unwrap();
+    assert_eq!(outputs(&loaded, &device), before);
+    // A slot head never takes an attention file for its own.
+    let slot = ModelInfo { architecture: slot_arch(), ..info() };
+    persist::save_info(&slot, &path).unwrap();
+    assert!(persist::load(&path, &device).is_err());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
 fn corrupt_and_foreign_model_files_are_clear_errors() {
     let device = Device::flex();
     let model = GmIpc::new(&arch(), &device);

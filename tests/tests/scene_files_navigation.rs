@@ -1,0 +1,34 @@
+//! The shipped mixed model drives through the scene files of launch/scenes, whose furniture
+//! shapes no scenario has (a U-shaped sectional, a desk with a return whose tops the camera
+//! cannot see, three obstacles where scenarios have two): it reaches the goal without touching
+//! any footprint, and its run writes the step pictures. Lockstep runs are deterministic.
+
+use std::path::Path;
+use std::process::Command;
+
+mod common;
+use common::gmipc;
+
+#[test]
+fn the_shipped_mixed_model_reaches_the_goal_in_unseen_furniture() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let model = root.join("models/gm-ipc-mixed.safetensors");
+    for scene in ["u-sectional", "desk-return", "sofa-and-table"] {
+        let out = std::env::temp_dir().join(format!("gmipc-scene-nav-{scene}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let file = root.join(format!("launch/scenes/{scene}.toml"));
+        let o = Command::new(gmipc())
+            .args(["run", "--scene", file.to_str().unwrap(), "--ipc", model.to_str().unwrap()])
+            .args(["--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{scene}: {}", String::from_utf8_lossy(&o.stderr));
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["status"], "reached", "{scene}: {summary}");
+        assert_eq!(summary["collided"], false, "{scene}: {summary}");
+        let png = std::fs::read(out.join("snapshots.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG", "{scene}");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
