@@ -19,13 +19,13 @@ struct Learned {
     device: burn::prelude::Device,
     grid: usize,
     cov_scale: f64,
-    /// The sidecar's serve_weight, if any.
-    serve_weight: Option<f64>,
+    /// Components below this weight are not served (ModelInfo::serve_threshold).
+    least: f64,
     input: Vec<f32>,
 }
 
 impl Learned {
-    fn load(path: &std::path::Path) -> Result<Self, String> {
+    fn load(path: &std::path::Path, min_weight: f64) -> Result<Self, String> {
         let device = burn::prelude::Device::flex();
         let (model, info) = crate::persist::load(path, &device)?;
         let grid = info.architecture.grid;
@@ -34,7 +34,7 @@ impl Learned {
             device,
             grid,
             cov_scale: info.cov_scale,
-            serve_weight: info.serve_weight,
+            least: info.serve_threshold(min_weight),
             input: vec![0.0; grid * grid],
         })
     }
@@ -129,7 +129,6 @@ pub struct Provider {
     kind: ProviderKind,
     learned: Option<Learned>,
     tau: f64,
-    min_weight: f64,
     cell: f64,
     spacing: f64,
     points: Vec<[f64; 2]>,
@@ -139,14 +138,13 @@ impl Provider {
     /// A provider; loading a model file can fail (the error names the file).
     pub fn new(kind: ProviderKind, config: &Config) -> Result<Self, String> {
         let learned = match &kind {
-            ProviderKind::Model(path) => Some(Learned::load(path)?),
+            ProviderKind::Model(path) => Some(Learned::load(path, config.ipc.min_weight)?),
             _ => None,
         };
         Ok(Self {
             kind,
             learned,
             tau: chi2_2(config.ipc.rho),
-            min_weight: config.ipc.min_weight,
             cell: config.grid.spec().cell_size as f64,
             spacing: config.truth.sample_spacing,
             points: Vec::new(),
@@ -209,8 +207,7 @@ impl Provider {
             (ProviderKind::Model(_), _) => {
                 let learned = self.learned.as_ref().expect("loaded in new");
                 let mut comps = learned.infer(header, cells);
-                let least = learned.serve_weight.map_or(self.min_weight, |w| w.max(self.min_weight));
-                comps.retain(|g| g.weight >= least);
+                comps.retain(|g| g.weight >= learned.least);
                 (comps, |g| g.weight)
             }
         };
