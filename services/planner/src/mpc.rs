@@ -248,10 +248,12 @@ impl Planner {
         let goal = robot.goal.map(|v| v as f64);
         let current = self.ellipses(components);
         let mut ellipses = current.clone();
-        // Remembered ellipses whose centre no current ellipse covers: obstacles out of view.
+        // Remembered ellipses (obstacles out of view), newest first, each kept only when no
+        // ellipse kept so far covers its centre: an obstacle seen for 15 steps leaves one copy,
+        // not 15 that would crowd a current obstacle out of the barrier slots.
         for past in self.memory.iter().rev() {
             for e in past {
-                if !current.iter().any(|c| c.contains(e.center)) {
+                if !ellipses.iter().any(|c| c.contains(e.center)) {
                     ellipses.push(*e);
                 }
             }

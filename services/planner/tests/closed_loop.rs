@@ -189,3 +189,25 @@ fn an_obstacle_that_left_the_view_stays_a_barrier_for_memory_steps() {
     let moved = [Component { mean: [0.05, 0.0], cov: [0.06, 0.0, 0.06], weight: 1.0 }];
     assert_eq!(planner.plan(&robot, &moved).ellipses, 1);
 }
+
+#[test]
+fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
+    // Obstacle A beside the robot, in view for memory_steps steps, then out of view; obstacle B
+    // just ahead, on the way to the goal. The memory holds memory_steps copies of A, each nearer
+    // than B: kept apart, they fill every barrier slot and B is not a barrier at all.
+    let config = Config::default();
+    let mut planner = Planner::new(&config);
+    let robot = RobotState { position: [0.0, 0.0], goal: [4.0, 0.0], radius: 0.2, ..Default::default() };
+    let a = Component { mean: [-0.4, 0.5], cov: [0.02, 0.0, 0.02], weight: 1.0 };
+    let b = Component { mean: [0.75, 0.0], cov: [0.02, 0.0, 0.02], weight: 1.0 };
+    assert!(config.planner.memory_steps > config.planner.max_barriers, "the case needs more copies than slots");
+    for _ in 0..config.planner.memory_steps {
+        planner.plan(&robot, &[a]);
+    }
+    let plan = planner.plan(&robot, &[b]);
+    assert_eq!(plan.ellipses, 2, "A once (remembered) and B");
+    let eb = Ellipse::from_component(&b, gmipc_planner::chi2_2(config.ipc.rho), config.robot.radius);
+    assert!(!plan.predicted.is_empty(), "{:?}", plan.reason);
+    let min_h = plan.predicted.iter().map(|p| eb.h(*p)).fold(f64::INFINITY, f64::min);
+    assert!(min_h >= -H_TOL, "the plan enters B: min h {min_h}");
+}
