@@ -194,6 +194,22 @@ pub struct PerceptionConfig {
     /// then), while a false box (one frame, a new place each time) leaves after
     /// `memory_frames`. At most `memory_frames` turns it off.
     pub confirmed_frames: u32,
+    /// Which returns inside a box mark the map.
+    pub map: MapSource,
+}
+
+/// What the occupancy map is made of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MapSource {
+    /// Every return inside a detected box, floor included (the paper): a box shows as a filled
+    /// rectangle, an L-sofa's open corner included.
+    #[default]
+    Boxes,
+    /// Only the returns above `floor_height` inside a box (the obstacle's visible surfaces),
+    /// and a cell whose floor is seen this frame with nothing on it is forgotten by the map
+    /// memory: free space seen clears what earlier frames left there.
+    Surfaces,
 }
 
 impl Default for PerceptionConfig {
@@ -216,6 +232,7 @@ impl Default for PerceptionConfig {
             false_box_rate: 0.05,
             memory_frames: 5,
             confirmed_frames: 50,
+            map: MapSource::Boxes,
         }
     }
 }

@@ -4,7 +4,7 @@
 use gpu_kernels::Compute;
 use gpu_kernels::raster::{occupancy_from_counts, rasterize_cpu};
 use rand::SeedableRng;
-use shared_types::config::{Config, PerceptionConfig};
+use shared_types::config::{Config, MapSource, PerceptionConfig};
 use shared_types::{CloudHeader, GridSpec, OccupancyHeader, Point, Stamp, Validate};
 
 use crate::boxfit::{DetectedBox, fit_box};
@@ -44,6 +44,10 @@ pub struct Perception {
     scratch: Vec<[f32; 2]>,
     yhat: Vec<[f32; 2]>,
     counts: Vec<u32>,
+    /// Surfaces maps: this frame's floor returns per cell, and the cells seen free.
+    floor_xy: Vec<[f32; 2]>,
+    floor_counts: Vec<u32>,
+    seen_free: Vec<u8>,
     memory: MapMemory,
 }
 
@@ -77,13 +81,21 @@ impl MapMemory {
     /// Adds to `cells` (this frame's map, of step `seq` of `trial`) the remembered cells of the
     /// same trial, and remembers this frame's own map. Another trial, or a step that goes back
     /// (a restart), forgets everything.
-    fn merge(&mut self, trial: u64, seq: u64, cells: &mut [u8]) {
+    /// Cells marked in `seen_free` (floor seen, nothing on it) are forgotten first.
+    fn merge(&mut self, trial: u64, seq: u64, cells: &mut [u8], seen_free: Option<&[u8]>) {
         if self.last.len() != cells.len() {
             return;
         }
         if self.trial != Some(trial) || seq < self.last_seq {
             self.last.fill(NEVER);
             self.prev.fill(NEVER);
+        }
+        if let Some(free) = seen_free.filter(|f| f.len() == cells.len()) {
+            for ((f, last), prev) in free.iter().zip(&mut self.last).zip(&mut self.prev) {
+                if *f != 0 {
+                    (*last, *prev) = (NEVER, NEVER);
+                }
+            }
         }
         self.trial = Some(trial);
         self.last_seq = seq;
@@ -116,6 +128,9 @@ impl Perception {
             scratch: Vec::new(),
             yhat: Vec::new(),
             counts: vec![0; grid.len()],
+            floor_xy: Vec::new(),
+            floor_counts: Vec::new(),
+            seen_free: Vec::new(),
             memory: MapMemory::new(
                 config.perception.memory_frames,
                 config.perception.confirmed_frames,
@@ -220,7 +235,9 @@ impl Perception {
             r.boxes = r.fitted.clone();
         }
 
-        for p in self.obstacle_pts.iter().chain(&self.floor_pts) {
+        let surfaces = self.cfg.map == MapSource::Surfaces;
+        let floor_in_map: &[[f32; 3]] = if surfaces { &[] } else { &self.floor_pts };
+        for p in self.obstacle_pts.iter().chain(floor_in_map) {
             if r.boxes.iter().any(|b| b.contains(*p)) {
                 self.yhat.push([p[0], p[1]]);
             }
@@ -234,7 +251,20 @@ impl Perception {
             rasterize_cpu(&self.grid, &self.yhat, &mut self.counts);
         }
         occupancy_from_counts(&self.counts, 1, cells);
-        self.memory.merge(header.trace.trial, header.trace.seq, cells);
+        let seen_free = if surfaces {
+            self.floor_xy.clear();
+            self.floor_xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
+            self.floor_counts.resize(self.grid.len(), 0);
+            self.seen_free.resize(self.grid.len(), 0);
+            rasterize_cpu(&self.grid, &self.floor_xy, &mut self.floor_counts);
+            for ((f, &n), &c) in self.seen_free.iter_mut().zip(&self.floor_counts).zip(cells.iter()) {
+                *f = u8::from(n > 0 && c == 0);
+            }
+            Some(&self.seen_free[..])
+        } else {
+            None
+        };
+        self.memory.merge(header.trace.trial, header.trace.seq, cells, seen_free);
         r.occupied_cells = cells.iter().filter(|&&c| c == 1).count();
         r
     }
@@ -246,7 +276,7 @@ mod tests {
 
     /// This frame's map after `merge`.
     fn merged<const N: usize>(m: &mut MapMemory, trial: u64, seq: u64, mut cells: [u8; N]) -> [u8; N] {
-        m.merge(trial, seq, &mut cells);
+        m.merge(trial, seq, &mut cells, None);
         cells
     }
 

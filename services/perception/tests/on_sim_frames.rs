@@ -234,3 +234,78 @@ fn the_same_frame_gives_the_same_map() {
     cpu_perception(&config).step(&f.header, &f.points, &mut b);
     assert_eq!(a, b);
 }
+
+fn surfaces(mut config: Config) -> Config {
+    config.perception.map = shared_types::config::MapSource::Surfaces;
+    config
+}
+
+#[test]
+fn a_surfaces_map_holds_the_obstacles_faces_and_not_the_floor_in_their_boxes() {
+    let mut config = Config::default();
+    config.perception.errors = false;
+    let g = config.grid.spec();
+    let n = g.len();
+    let (mut boxes_cells, mut surface_cells) = (0usize, 0usize);
+    for f in frames(&config, 0..4) {
+        let (mut a, mut b) = (vec![0u8; n], vec![0u8; n]);
+        cpu_perception(&config).step(&f.header, &f.points, &mut a);
+        cpu_perception(&surfaces(config.clone())).step(&f.header, &f.points, &mut b);
+        boxes_cells += a.iter().filter(|&&c| c == 1).count();
+        for (i, (&x, &y)) in a.iter().zip(&b).enumerate() {
+            if y == 0 {
+                continue;
+            }
+            surface_cells += 1;
+            assert_eq!(x, 1, "a surfaces cell the boxes map lacks");
+            // A returned surface lies on an obstacle: the cell centre is within its half
+            // diagonal plus the depth noise of a far return (up to about 0.15 m) of a footprint.
+            let c = [
+                g.origin[0] as f64 + ((i % g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+                g.origin[1] as f64 + ((i / g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+            ];
+            let d = f.scene.obstacles.iter().map(|o| o.distance(c)).fold(f64::INFINITY, f64::min);
+            assert!(d <= 0.75 * g.cell_size as f64 + 0.15, "cell at {c:?} is {d} m from every obstacle");
+        }
+    }
+    // The floor inside the boxes (an L-sofa's open corner, the space under a chair) is a good
+    // part of what the boxes map marks (about a third on these frames).
+    assert!(surface_cells > 0 && 5 * surface_cells < 4 * boxes_cells, "{surface_cells} of {boxes_cells}");
+}
+
+#[test]
+fn floor_seen_where_an_obstacle_was_clears_it_from_a_surfaces_map_only() {
+    let mut config = Config::default();
+    config.perception.errors = false;
+    let g = config.grid.spec();
+    let f = frames(&config, 1..2).into_iter().find(|f| f.hits.iter().any(|&h| h > 50)).unwrap();
+    for (cfg, kept) in [(config.clone(), true), (surfaces(config.clone()), false)] {
+        let mut p = cpu_perception(&cfg);
+        let mut first = vec![0u8; g.len()];
+        p.step(&f.header, &f.points, &mut first);
+        let occupied: Vec<usize> = (0..g.len()).filter(|&i| first[i] == 1).collect();
+        assert!(!occupied.is_empty());
+        // The next frame sees bare floor at the centre of every cell the first one marked: a
+        // camera at the origin looking along +x, so world (x, y, 0) is camera (-y, 0.4, x).
+        let mut header = f.header;
+        header.trace.seq += 1;
+        header.camera = shared_types::CameraPose { position: [0.0, 0.0, 0.4], yaw: 0.0 };
+        let floor: Vec<Point> = occupied
+            .iter()
+            .map(|&i| {
+                let x = g.origin[0] + ((i % g.cells_x as usize) as f32 + 0.5) * g.cell_size;
+                let y = g.origin[1] + ((i / g.cells_x as usize) as f32 + 0.5) * g.cell_size;
+                Point { x: -y, y: 0.4, z: x, pixel: 0 }
+            })
+            .collect();
+        let mut second = vec![0u8; g.len()];
+        let report = p.step(&header, &floor, &mut second);
+        assert!(report.boxes.is_empty(), "bare floor has no obstacle");
+        let left = occupied.iter().filter(|&&i| second[i] == 1).count();
+        if kept {
+            assert_eq!(left, occupied.len(), "the boxes map remembers the last frames");
+        } else {
+            assert_eq!(left, 0, "floor seen free clears the surfaces map");
+        }
+    }
+}
