@@ -200,7 +200,10 @@ fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
     let robot = RobotState { position: [0.0, 0.0], goal: [4.0, 0.0], radius: 0.2, ..Default::default() };
     let a = Component { mean: [-0.4, 0.5], cov: [0.02, 0.0, 0.02], weight: 1.0 };
     let b = Component { mean: [0.75, 0.0], cov: [0.02, 0.0, 0.02], weight: 1.0 };
-    assert!(config.planner.memory_steps > config.planner.max_barriers, "the case needs more copies than slots");
+    assert!(
+        config.planner.memory_steps > config.planner.max_barriers,
+        "the case needs more copies than slots"
+    );
     for _ in 0..config.planner.memory_steps {
         planner.plan(&robot, &[a]);
     }
