@@ -87,6 +87,15 @@ pub struct PlannerArgs {
     /// Directory for planner.json and planner.png.
     #[arg(long, value_name = "DIR", default_value = "out/bench-planner")]
     out: PathBuf,
+    /// The replay row: the mixtures this provider (a model file, em or oracle) served in one
+    /// closed-loop trial of --replay-scenario, played back through the planner with memory on.
+    /// Skipped, with a note, when the default model file is not there.
+    #[arg(long, value_name = "MODEL|em|oracle", default_value = "models/gm-ipc-mixed.safetensors")]
+    replay: String,
+    #[arg(long, default_value = "mixed")]
+    replay_scenario: Scenario,
+    #[arg(long, default_value_t = 9_000_000)]
+    replay_seed: u64,
 }
 
 #[derive(clap::Args)]
@@ -258,11 +267,55 @@ fn planner(mut args: PlannerArgs) -> Result<(), Failure> {
             "fallback_steps": fallbacks, "reached": reached, "runs": args.runs }));
         groups.push(quantile_group(&format!("K = {count}"), [p50, p90, p99, max]));
     }
+    if let Some(row) = replay_row(&args, &config, &mut groups)? {
+        rows.push(row);
+    }
     let doc = json!({ "bench": "planner", "quick": args.quick, "horizon": n,
         "sqp_iterations": config.planner.sqp_iterations, "rows": rows });
     let chart =
         grouped_bars(&format!("PLANNER SOLVE MS PER STEP, N = {n}"), &QUANTILES, &groups, Scale::Shared);
     write_outputs(&args.out, "planner", &doc, &chart)
+}
+
+/// The replay row (None when the default model is missing): `--runs` replays of one recorded
+/// trial, each through a fresh planner.
+fn replay_row(
+    args: &PlannerArgs,
+    config: &shared_types::config::Config,
+    groups: &mut Vec<(String, Vec<Option<f64>>)>,
+) -> Result<Option<Value>, Failure> {
+    let default = args.replay == "models/gm-ipc-mixed.safetensors";
+    if default && !Path::new(&args.replay).is_file() {
+        println!("  (no replay row: {} not found from here; pass --replay MODEL)", args.replay);
+        return Ok(None);
+    }
+    let provider: gmipc_ipc::ProviderKind = args.replay.parse().map_err(Failure::input)?;
+    let mixtures = crate::bench_replay::recorded(&provider, args.replay_scenario, args.replay_seed, config)?;
+    if mixtures.is_empty() {
+        return Err(Failure::runtime("the replayed trial recorded no step"));
+    }
+    let (mut ms, mut barriers, mut iters, mut fallbacks) = (Vec::new(), Vec::new(), Vec::new(), 0);
+    for _ in 0..args.runs {
+        let r = crate::bench_replay::replay(&mixtures, config);
+        ms.extend(r.ms);
+        barriers.extend(r.barriers.iter().map(|&b| b as f64));
+        iters.extend(r.solver_iterations.iter().map(|&i| i as f64));
+        fallbacks += r.fallbacks;
+    }
+    let steps = ms.len();
+    let [p50, p90, p99, max] = percentiles(&mut ms);
+    let [b50, _, _, bmax] = percentiles(&mut barriers);
+    let [i50, _, i99, _] = percentiles(&mut iters);
+    let m = config.planner.max_barriers;
+    println!(
+        "  {m:>8} {steps:>7} {p50:>9.3} {p90:>9.3} {p99:>9.3} {max:>9.3} {fallbacks:>9}   replay: {} on {} seed {}, memory {} steps, barriers median {b50} max {bmax}, clarabel iterations median {i50} p99 {i99}",
+        args.replay, args.replay_scenario, args.replay_seed, config.planner.memory_steps
+    );
+    groups.push(quantile_group(&format!("replay, M = {m}"), [p50, p90, p99, max]));
+    Ok(Some(json!({ "ellipses": m, "replay": args.replay, "scenario": args.replay_scenario.to_string(),
+        "seed": args.replay_seed, "memory_steps": config.planner.memory_steps, "steps": steps,
+        "ms": { "p50": p50, "p90": p90, "p99": p99, "max": max }, "fallback_steps": fallbacks, "runs": args.runs,
+        "barriers": { "p50": b50, "max": bmax }, "solver_iterations": { "p50": i50, "p99": i99 } })))
 }
 
 fn perception(mut args: PerceptionArgs) -> Result<(), Failure> {

@@ -3,6 +3,7 @@
 mod bench;
 mod bench_kernels;
 mod bench_pipeline;
+mod bench_replay;
 mod bench_transport;
 mod calibrate_cmd;
 mod eval_cmd;

@@ -37,11 +37,19 @@ fn stage_benches_report_quantiles() {
         let q = &d["ms_per_frame"];
         assert!(positive(&q["p50"]) && q["p50"].as_f64() <= q["p99"].as_f64(), "{b}: {d}");
     }
-    let d = quick("planner", &[]);
-    let ks: Vec<u64> =
-        d["rows"].as_array().unwrap().iter().map(|r| r["ellipses"].as_u64().unwrap()).collect();
-    assert_eq!(ks, [1, 2, 7]);
-    assert!(d["rows"].as_array().unwrap().iter().all(|r| positive(&r["ms"]["p50"])));
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/gm-ipc-mixed.safetensors");
+    let d = quick("planner", &["--replay", model]);
+    let rows = d["rows"].as_array().unwrap();
+    let ks: Vec<u64> = rows.iter().map(|r| r["ellipses"].as_u64().unwrap()).collect();
+    assert_eq!(ks, [1, 2, 7, 12], "three synthetic rows and the replay row");
+    assert!(rows.iter().all(|r| positive(&r["ms"]["p50"])));
+    // The replay row plays back what the shipped model served: a whole trial, with barriers.
+    let replay = &rows[3];
+    assert!(replay["steps"].as_u64().unwrap() > 100, "{replay}");
+    assert!(
+        positive(&replay["barriers"]["max"]) && positive(&replay["solver_iterations"]["p50"]),
+        "{replay}"
+    );
 }
 
 #[test]

@@ -4,7 +4,7 @@
 //! perceived cells within 0.3 m of their footprint. RESULTS.md's "Locally adaptive scores" read
 //! it to ask what predicts a hard step.
 //!
-//! `cargo run --release -p gmipc-eval --example need_dump -- MODEL SCENARIO FIRST_SEED TRIALS > need.csv`
+//! `cargo run --release -p gmipc-eval --example need_dump -- MODEL SCENARIO FIRST_SEED TRIALS [CONFIG] > need.csv`
 
 use gmipc_eval::metrics::Precisions;
 use gmipc_ipc::{Provider, ProviderKind};
@@ -50,8 +50,8 @@ fn axes(c: &Component) -> (f64, f64, f64) {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let [model, scenario, seed, trials] = args.as_slice() else {
-        eprintln!("usage: need_dump MODEL SCENARIO FIRST_SEED TRIALS");
+    let (Some([model, scenario, seed, trials]), config) = (args.get(..4), args.get(4)) else {
+        eprintln!("usage: need_dump MODEL SCENARIO FIRST_SEED TRIALS [CONFIG]");
         std::process::exit(2);
     };
     let parsed = (scenario.parse::<Scenario>(), seed.parse::<u64>(), trials.parse::<u64>());
@@ -59,7 +59,14 @@ fn main() {
         eprintln!("need_dump: bad scenario {scenario:?}, seed {seed:?} or trial count {trials:?}");
         std::process::exit(2);
     };
-    let config = Config::default();
+    let config = match config.map(|p| Config::load(std::path::Path::new(p))) {
+        None => Config::default(),
+        Some(Ok(c)) => c,
+        Some(Err(e)) => {
+            eprintln!("need_dump: {e}");
+            std::process::exit(2);
+        }
+    };
     let tau = gmipc_planner::chi2_2(config.ipc.rho);
     let mut provider = match Provider::new(ProviderKind::Model(model.into()), &config) {
         Ok(p) => p,

@@ -7,6 +7,7 @@ pub mod gamma;
 mod guide;
 mod mpc;
 mod pattern;
+mod qp;
 
 pub use ellipse::{Ellipse, chi2_2};
 pub use gamma::adaptive_gamma;
