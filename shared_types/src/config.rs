@@ -255,7 +255,9 @@ pub enum GammaMode {
 pub struct PlannerConfig {
     /// Prediction horizon N (steps of run.dt).
     pub horizon: u32,
-    /// Sequential-QP iterations per control step (each re-linearises the barriers).
+    /// Sequential-QP iterations per control step (each re-linearises the barriers). 1 is the
+    /// real-time iteration: one QP linearised at the shifted previous plan; a second gave the
+    /// same navigation results at twice the time (docs/BENCHMARKS.md, session 6).
     pub sqp_iterations: u32,
     /// Stage cost weight on the squared distance to the goal.
     pub goal_weight: f64,
@@ -295,7 +297,7 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             horizon: 15,
-            sqp_iterations: 2,
+            sqp_iterations: 1,
             goal_weight: 1.0,
             terminal_weight: 10.0,
             input_weight: 0.1,

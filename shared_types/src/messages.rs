@@ -346,8 +346,12 @@ pub struct Command {
     /// A [`PlanStatus`] as u32.
     pub status: u32,
     pub active_components: u32,
+    /// Sequential-QP iterations of the step.
     pub qp_iterations: u32,
     pub solve_ns: u64,
+    /// clarabel's interior-point iterations, over every QP of the step.
+    pub solver_iterations: u32,
+    pub reserved: u32,
 }
 
 impl Validate for Command {
@@ -405,7 +409,7 @@ mod tests {
         assert_eq!(size_of::<CloudHeader>(), 168);
         assert_eq!(size_of::<OccupancyHeader>(), 144);
         assert_eq!(size_of::<Mixture>(), 120 + 24 * K_MAX);
-        assert_eq!(size_of::<Command>(), 112);
+        assert_eq!(size_of::<Command>(), 120);
     }
 
     #[test]

@@ -382,9 +382,11 @@ pub fn validity_and_confidence(
 
 /// nav.json: success = goal within 500 steps without collision.
 pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Value, String> {
-    let (mut success, mut collisions, mut timeouts) = (0usize, 0usize, 0usize);
+    let (mut success, mut collisions, mut timeouts, mut fallbacks) = (0usize, 0usize, 0usize, 0usize);
     let (mut steps, mut length, mut efficiency, mut ctrl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     run(spec, |k, trial, _| {
+        let fallback = shared_types::PlanStatus::Fallback as u32;
+        fallbacks += trial.rows.iter().filter(|row| row.command.status == fallback).count();
         let r = &trial.result;
         if r.success {
             success += 1;
@@ -412,7 +414,8 @@ pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Value
         "collisions": collisions,
         "collision_rate_wilson95": wilson(collisions, n),
         "timeouts": timeouts,
-        "note": "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step",
+        "fallback_steps": fallbacks,
+        "note": "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step; fallback_steps: braking fallbacks over all trials",
     }))
 }
 

@@ -144,6 +144,8 @@ impl Planner {
             active_components: plan.ellipses as u32,
             qp_iterations: plan.iterations,
             solve_ns: plan.solve_ns,
+            solver_iterations: plan.solver_iterations,
+            reserved: 0,
         };
         (command, plan)
     }

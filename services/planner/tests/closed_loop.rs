@@ -207,10 +207,25 @@ fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
     for _ in 0..config.planner.memory_steps {
         planner.plan(&robot, &[a]);
     }
-    let plan = planner.plan(&robot, &[b]);
-    assert_eq!(plan.ellipses, 2, "A once (remembered) and B");
     let eb = Ellipse::from_component(&b, gmipc_planner::chi2_2(config.ipc.rho), config.robot.radius);
-    assert!(!plan.predicted.is_empty(), "{:?}", plan.reason);
-    let min_h = plan.predicted.iter().map(|p| eb.h(*p)).fold(f64::INFINITY, f64::min);
-    assert!(min_h >= -H_TOL, "the plan enters B: min h {min_h}");
+    let mut robot = robot;
+    for step in 0..20 {
+        let plan = planner.plan(&robot, &[b]);
+        // A once while any of its copies is remembered, and B.
+        let expected = if step < config.planner.memory_steps { 2 } else { 1 };
+        assert_eq!(plan.ellipses, expected, "step {step}");
+        // A plan (not a braking fallback) never predicts a position inside B...
+        if plan.status != PlanStatus::Fallback {
+            let min_h = plan.predicted.iter().map(|p| eb.h(*p)).fold(f64::INFINITY, f64::min);
+            assert!(min_h >= -H_TOL, "step {step}: the plan enters B: min h {min_h}");
+        }
+        // ...and the robot never gets there.
+        let p = robot.position;
+        robot.position = [
+            p[0] + (plan.velocity[0] * config.run.dt) as f32,
+            p[1] + (plan.velocity[1] * config.run.dt) as f32,
+        ];
+        let h = eb.h([robot.position[0] as f64, robot.position[1] as f64]);
+        assert!(h >= -H_TOL, "step {step}: the robot is inside B (h {h})");
+    }
 }

@@ -39,7 +39,10 @@ pub const TRAJECTORY_COLUMNS: usize = 10;
 
 pub fn csv_header() -> String {
     let stamps: Vec<String> = Stamp::ALL.iter().map(|s| format!("t_{}_ns", s.name())).collect();
-    format!("seq,x,y,heading,ux,uy,components,gamma,status,qp_iterations,solve_ns,{}\n", stamps.join(","))
+    format!(
+        "seq,x,y,heading,ux,uy,components,gamma,status,qp_iterations,solve_ns,solver_iterations,{}\n",
+        stamps.join(",")
+    )
 }
 
 /// One row; floats print in Rust's shortest round-trip form, so the text is the bits.
@@ -47,7 +50,7 @@ pub fn csv_row(r: &StepRow) -> String {
     let c = &r.command;
     let stamps: Vec<String> = c.trace.stamps_ns.iter().map(|t| t.to_string()).collect();
     format!(
-        "{},{:?},{:?},{:?},{:?},{:?},{},{:?},{},{},{},{}\n",
+        "{},{:?},{:?},{:?},{:?},{:?},{},{:?},{},{},{},{},{}\n",
         r.seq,
         r.position[0],
         r.position[1],
@@ -59,6 +62,7 @@ pub fn csv_row(r: &StepRow) -> String {
         r.status_name(),
         c.qp_iterations,
         c.solve_ns,
+        c.solver_iterations,
         stamps.join(",")
     )
 }
