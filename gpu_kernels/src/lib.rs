@@ -8,4 +8,4 @@ pub mod raster;
 pub mod union_area;
 
 pub use adapter::{AdapterKind, AdapterReport, Compute, ComputeError, policy_from_env};
-pub use raster::rasterize_cpu;
+pub use raster::{AUTO_CPU_POINTS, rasterize_cpu};

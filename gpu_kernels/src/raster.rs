@@ -9,7 +9,9 @@
 use bytemuck::{Pod, Zeroable};
 use shared_types::GridSpec;
 
-use crate::adapter::{Compute, ComputeError};
+use shared_types::config::ComputePolicy;
+
+use crate::adapter::{AdapterKind, Compute, ComputeError};
 use crate::gpu::{Gpu, read_back};
 
 const WORKGROUP: u32 = 256;
@@ -186,9 +188,35 @@ fn rasterize_gpu(
     Ok(())
 }
 
+/// Under the `auto` policy on a software adapter, fewer points than this are counted on the
+/// CPU: at 19,200 points (a typical y-hat) the CPU reference takes 0.20 ms and llvmpipe's
+/// dispatch and read-back 0.50 ms (`gmipc bench kernels`, docs/BENCHMARKS.md). A hardware GPU,
+/// and the explicit `gpu` and `software` policies, always run the kernel.
+pub const AUTO_CPU_POINTS: usize = 32_768;
+
 impl Compute {
-    /// Per-cell point counts of `points` on `grid`, on the adapter this context uses.
+    /// Per-cell point counts of `points` on `grid`: on the adapter this context uses, except
+    /// small inputs under `auto` on a software adapter (AUTO_CPU_POINTS).
     pub fn rasterize(
+        &mut self,
+        grid: &GridSpec,
+        points: &[[f32; 2]],
+        counts: &mut [u32],
+    ) -> Result<(), ComputeError> {
+        let report = self.report();
+        let small = report.policy == ComputePolicy::Auto
+            && report.kind == AdapterKind::Software
+            && points.len() < AUTO_CPU_POINTS;
+        if small && counts.len() == grid.len() {
+            rasterize_cpu(grid, points, counts);
+            return Ok(());
+        }
+        self.rasterize_kernel(grid, points, counts)
+    }
+
+    /// Per-cell point counts of `points` on `grid`, on the adapter this context uses whatever
+    /// the input size (the CPU reference only without an adapter).
+    pub fn rasterize_kernel(
         &mut self,
         grid: &GridSpec,
         points: &[[f32; 2]],

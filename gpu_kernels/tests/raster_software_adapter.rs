@@ -125,3 +125,19 @@ fn cpu_policy_needs_no_adapter() {
     let err = compute.rasterize(&grid, &[], &mut [0; 3]).unwrap_err();
     assert!(err.0.contains("8 x 8"), "{err}");
 }
+
+#[test]
+fn auto_counts_small_inputs_on_the_cpu_and_large_ones_on_the_adapter_alike() {
+    // On a machine with a software adapter only (as in CI), auto picks it; either way both sides
+    // of the threshold must give the CPU reference's counts.
+    let mut auto = Compute::new(ComputePolicy::Auto).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let grid = GridSpec::square(128, 5.0);
+    for n in
+        [gpu_kernels::AUTO_CPU_POINTS - 1, gpu_kernels::AUTO_CPU_POINTS, 3 * gpu_kernels::AUTO_CPU_POINTS]
+    {
+        let points: Vec<[f32; 2]> =
+            (0..n).map(|_| [rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0)]).collect();
+        assert_same(&mut auto, &grid, &points);
+    }
+}

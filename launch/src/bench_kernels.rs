@@ -79,7 +79,7 @@ pub fn kernels(mut args: KernelArgs) -> Result<(), Failure> {
         .collect();
     let mut counts = vec![0u32; grid.len()];
     let raster = [
-        time(args.reps, || compute.rasterize(&grid, &points, &mut counts).map_err(|e| e.to_string()))?,
+        time(args.reps, || compute.rasterize_kernel(&grid, &points, &mut counts).map_err(|e| e.to_string()))?,
         time(args.reps, || {
             rasterize_cpu(&grid, &points, &mut counts);
             Ok(())
