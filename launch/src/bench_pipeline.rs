@@ -1,5 +1,5 @@
-//! `gmipc bench pipeline`: the four-process lockstep run of `gmipc run` with the learned model,
-//! several times; per-stage compute, per-hop transport and end to end per control step
+//! `gmipc bench pipeline`: the four-process run of `gmipc run` with the learned model (lockstep,
+//! or at 1/dt with `--realtime`), several times; per-stage compute, per-hop transport and end to end per control step
 //! (p50/p90/p99/max, the median over runs of each), and the payload copies on the hot path.
 
 use std::path::PathBuf;
@@ -20,6 +20,10 @@ pub struct PipelineArgs {
     /// One short run: a check that it works, not a measurement.
     #[arg(long)]
     quick: bool,
+    /// The same runs stepped at 1/dt wall clock (`gmipc run --realtime`): every stage sleeps
+    /// between periods, as on a robot, instead of being woken by the previous stage at once.
+    #[arg(long)]
+    realtime: bool,
     /// Directory for the runs and pipeline.json.
     #[arg(long, value_name = "DIR", default_value = "out/bench-pipeline")]
     out: PathBuf,
@@ -48,6 +52,9 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
         if a.quick {
             cmd.args(["--steps", "40"]);
         }
+        if a.realtime {
+            cmd.arg("--realtime");
+        }
         let o = cmd.output().map_err(|e| Failure::runtime(format!("cannot start gmipc run: {e}")))?;
         if !o.status.success() {
             return Err(Failure::runtime(format!(
@@ -73,9 +80,10 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
                 .map(|(k, _)| ("hop_latency_ms".to_owned(), k.clone())),
         )
         .collect();
+    let mode = if a.realtime { "real-time" } else { "lockstep" };
     println!(
-        "{} lockstep runs of mixed seed 9000000 with {}; ms per control step, median over runs",
-        runs, a.model
+        "{runs} {mode} runs of mixed seed 9000000 with {}; ms per control step, median over runs",
+        a.model
     );
     println!("{:<34} {:>8} {:>8} {:>8} {:>8}", "", "p50", "p90", "p99", "max");
     let (mut table, mut groups) = (serde_json::Map::new(), Vec::new());
@@ -84,7 +92,9 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
             .iter()
             .map(|p| median(summaries.iter().filter_map(|s| s[group][key][p].as_f64()).collect()))
             .collect();
-        println!("{:<34} {:>8.3} {:>8.3} {:>8.3} {:>8.3}", key, q[0], q[1], q[2], q[3]);
+        // A figure no run reported (the sim's own time in real time) prints as "-".
+        let cell = |v: f64| if v.is_finite() { format!("{v:>8.3}") } else { format!("{:>8}", "-") };
+        println!("{:<34} {} {} {} {}", key, cell(q[0]), cell(q[1]), cell(q[2]), cell(q[3]));
         table.insert(key.clone(), json!({ "p50": q[0], "p90": q[1], "p99": q[2], "max": q[3] }));
         let short =
             key.replace("end_to_end", "end to end").replace("perception", "perc").replace("planner", "plan");
@@ -94,7 +104,7 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
     for (what, n) in COPIES {
         println!("  {what:<26} {n}");
     }
-    let doc = json!({ "bench": "pipeline", "quick": a.quick, "model": a.model, "runs": runs, "ms": table,
+    let doc = json!({ "bench": "pipeline", "quick": a.quick, "realtime": a.realtime, "model": a.model, "runs": runs, "ms": table,
         "copies_per_step": COPIES.iter().map(|(w, n)| json!({ "payload": w, "copies": n })).collect::<Vec<_>>(),
         "adapter": summaries[0]["compute_adapter"] });
     let chart = grouped_bars("PIPELINE MS PER STEP: STAGES, HOPS", &["p50", "p99"], &groups, Scale::Shared);
