@@ -9,6 +9,9 @@ use std::collections::BinaryHeap;
 use crate::ellipse::Ellipse;
 
 const HALF: f64 = 5.0;
+/// The goal's free region is flooded up to this many cells before A* runs: a goal walled in by
+/// ellipses is then found unreachable without A* visiting every free cell of the arena first.
+const ENCLOSED_LIMIT: usize = 1500;
 
 pub(crate) struct Guide {
     cells: usize,
@@ -17,6 +20,8 @@ pub(crate) struct Guide {
     cost: Vec<f64>,
     parent: Vec<u32>,
     heap: BinaryHeap<Open>,
+    seen: Vec<bool>,
+    queue: Vec<u32>,
 }
 
 #[derive(PartialEq)]
@@ -50,6 +55,8 @@ impl Guide {
             cost: vec![f64::INFINITY; n],
             parent: vec![u32::MAX; n],
             heap: BinaryHeap::new(),
+            seen: vec![false; n],
+            queue: Vec::new(),
         }
     }
 
@@ -90,6 +97,9 @@ impl Guide {
         // A robot inside an ellipse, or a goal inside one, still gets a path.
         self.blocked[start] = false;
         self.blocked[end] = false;
+        if self.enclosed(end, start) {
+            return goal;
+        }
         let Some(path) = self.search(start, end) else { return goal };
         let mut prev = x0;
         let mut left = lookahead;
@@ -104,6 +114,39 @@ impl Guide {
             prev = p;
         }
         goal
+    }
+
+    /// Whether the free cells 4-connected to `end` (A* moves diagonally only where both
+    /// orthogonal cells are free, so its reach is exactly this region) are fewer than
+    /// ENCLOSED_LIMIT and do not include `start`: then no path exists.
+    fn enclosed(&mut self, end: usize, start: usize) -> bool {
+        self.seen.fill(false);
+        self.queue.clear();
+        self.seen[end] = true;
+        self.queue.push(end as u32);
+        let n = self.cells;
+        let mut next = 0;
+        while next < self.queue.len() {
+            let c = self.queue[next] as usize;
+            next += 1;
+            if c == start || self.queue.len() > ENCLOSED_LIMIT {
+                return false;
+            }
+            let (i, j) = (c % n, c / n);
+            let around = [
+                (i + 1 < n).then(|| c + 1),
+                (i > 0).then(|| c - 1),
+                (j + 1 < n).then(|| c + n),
+                (j > 0).then(|| c - n),
+            ];
+            for d in around.into_iter().flatten() {
+                if !self.blocked[d] && !self.seen[d] {
+                    self.seen[d] = true;
+                    self.queue.push(d as u32);
+                }
+            }
+        }
+        true
     }
 
     /// Cells from `end` back to `start`.
@@ -178,5 +221,32 @@ mod tests {
         assert!(c[0].abs() > 0.5, "{c:?}");
         assert!(wall.iter().all(|e| e.h(c) >= 0.0));
         assert_eq!(g.carrot([0.0, -1.0], [0.0, 2.0], &[], 1.2), [0.0, 2.0]);
+    }
+
+    #[test]
+    fn a_goal_walled_in_is_found_unreachable_by_the_flood_and_a_reachable_one_is_not() {
+        let mut g = Guide::new(100);
+        // A ring of circles round the goal at (3, 3): no free path in.
+        let ring: Vec<Ellipse> = (0..16)
+            .map(|k| {
+                let t = k as f64 * std::f64::consts::TAU / 16.0;
+                Ellipse {
+                    center: [3.0 + 0.8 * t.cos(), 3.0 + 0.8 * t.sin()],
+                    a: 0.3,
+                    b: 0.3,
+                    theta: 0.0,
+                    weight: 1.0,
+                }
+            })
+            .collect();
+        assert_eq!(g.carrot([-3.0, -3.0], [3.0, 3.0], &ring, 1.2), [3.0, 3.0], "no path: the goal itself");
+        let (start, end) = (g.cell_of([-3.0, -3.0]), g.cell_of([3.0, 3.0]));
+        assert!(g.enclosed(end, start));
+        assert!(g.search(start, end).is_none(), "A* agrees");
+        // Open the ring: the flood reaches far, and A* finds the way.
+        let open: Vec<Ellipse> = ring.iter().copied().skip(3).collect();
+        g.carrot([-3.0, -3.0], [3.0, 3.0], &open, 1.2);
+        assert!(!g.enclosed(end, start));
+        assert!(g.search(start, end).is_some());
     }
 }
