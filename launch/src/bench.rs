@@ -295,8 +295,12 @@ fn replay_row(
         return Err(Failure::runtime("the replayed trial recorded no step"));
     }
     let (mut ms, mut barriers, mut iters, mut fallbacks) = (Vec::new(), Vec::new(), Vec::new(), 0);
+    let mut parts: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     for _ in 0..args.runs {
         let r = crate::bench_replay::replay(&mixtures, config);
+        for (all, run) in parts.iter_mut().zip(r.parts) {
+            all.extend(run);
+        }
         ms.extend(r.ms);
         barriers.extend(r.barriers.iter().map(|&b| b as f64));
         iters.extend(r.solver_iterations.iter().map(|&i| i as f64));
@@ -311,11 +315,19 @@ fn replay_row(
         "  {m:>8} {steps:>7} {p50:>9.3} {p90:>9.3} {p99:>9.3} {max:>9.3} {fallbacks:>9}   replay: {} on {} seed {}, memory {} steps, barriers median {b50} max {bmax}, clarabel iterations median {i50} p99 {i99}",
         args.replay, args.replay_scenario, args.replay_seed, config.planner.memory_steps
     );
+    let split: Vec<[f64; 4]> = parts.iter_mut().map(|v| percentiles(v)).collect();
+    println!(
+        "  {:>8} replay split, ms p50 / p99: guide {:.3} / {:.3}, linearise {:.3} / {:.3}, QP solves {:.3} / {:.3}",
+        "", split[0][0], split[0][2], split[1][0], split[1][2], split[2][0], split[2][2]
+    );
     groups.push(quantile_group(&format!("replay, M = {m}"), [p50, p90, p99, max]));
     Ok(Some(json!({ "ellipses": m, "replay": args.replay, "scenario": args.replay_scenario.to_string(),
         "seed": args.replay_seed, "memory_steps": config.planner.memory_steps, "steps": steps,
         "ms": { "p50": p50, "p90": p90, "p99": p99, "max": max }, "fallback_steps": fallbacks, "runs": args.runs,
-        "barriers": { "p50": b50, "max": bmax }, "solver_iterations": { "p50": i50, "p99": i99 } })))
+        "barriers": { "p50": b50, "max": bmax }, "solver_iterations": { "p50": i50, "p99": i99 },
+        "split_ms": { "guide": { "p50": split[0][0], "p99": split[0][2] },
+            "linearise": { "p50": split[1][0], "p99": split[1][2] },
+            "qp": { "p50": split[2][0], "p99": split[2][2] } } })))
 }
 
 fn perception(mut args: PerceptionArgs) -> Result<(), Failure> {

@@ -19,6 +19,8 @@ pub struct Replay {
     pub barriers: Vec<usize>,
     /// clarabel iterations per step (all SQP iterations together).
     pub solver_iterations: Vec<u32>,
+    /// Per step, ms: the guide, linearising, the QP solves.
+    pub parts: [Vec<f64>; 3],
     pub fallbacks: u64,
 }
 
@@ -37,12 +39,21 @@ pub fn recorded(
 /// Every mixture through one planner, step after step, as the planner stage would see them.
 pub fn replay(mixtures: &[Mixture], config: &Config) -> Replay {
     let mut planner = Planner::new(config);
-    let mut r = Replay { ms: Vec::new(), barriers: Vec::new(), solver_iterations: Vec::new(), fallbacks: 0 };
+    let mut r = Replay {
+        ms: Vec::new(),
+        barriers: Vec::new(),
+        solver_iterations: Vec::new(),
+        parts: [Vec::new(), Vec::new(), Vec::new()],
+        fallbacks: 0,
+    };
     for m in mixtures {
         let plan = planner.plan(&m.robot, m.active());
         r.ms.push(plan.solve_ns as f64 / 1e6);
         r.barriers.push(plan.ellipses);
         r.solver_iterations.push(plan.solver_iterations);
+        for (v, ns) in r.parts.iter_mut().zip([plan.guide_ns, plan.linearise_ns, plan.qp_ns]) {
+            v.push(ns as f64 / 1e6);
+        }
     }
     r.fallbacks = planner.fallbacks();
     r

@@ -50,6 +50,11 @@ fn stage_benches_report_quantiles() {
         positive(&replay["barriers"]["max"]) && positive(&replay["solver_iterations"]["p50"]),
         "{replay}"
     );
+    // The split: the guide, the linearisation and the QP solves each took some time, and the
+    // solves no more than the whole step at the median.
+    let part = |k: &str| replay["split_ms"][k]["p50"].as_f64().unwrap();
+    assert!(part("guide") >= 0.0 && part("linearise") >= 0.0 && part("qp") > 0.0, "{replay}");
+    assert!(part("qp") <= replay["ms"]["p50"].as_f64().unwrap(), "{replay}");
 }
 
 #[test]

@@ -32,6 +32,11 @@ pub struct Plan {
     /// Largest barrier slack of the final iteration (units of h).
     pub max_slack: f64,
     pub solve_ns: u64,
+    /// Parts of solve_ns: the guide's search, linearising the barrier rows, and the QP solves
+    /// (data update and clarabel), over every SQP iteration.
+    pub guide_ns: u64,
+    pub linearise_ns: u64,
+    pub qp_ns: u64,
     /// Predicted positions x_1..x_N of the final iteration (empty on fallback).
     pub predicted: Vec<[f64; 2]>,
     /// Why the step fell back, if it did.
@@ -169,6 +174,9 @@ impl Planner {
             ellipses: 0,
             max_slack: 0.0,
             solve_ns: 0,
+            guide_ns: 0,
+            linearise_ns: 0,
+            qp_ns: 0,
             predicted: Vec::new(),
             reason: None,
             target: goal,
@@ -190,11 +198,13 @@ impl Planner {
         plan.ellipses = chosen.len();
 
         // Track a point along a free path, not the goal itself, when the guide is on.
+        let guide_start = Instant::now();
         let target = if self.cfg.guide_lookahead > 0.0 {
             self.guide.carrot(x0, goal, ellipses, self.cfg.guide_lookahead)
         } else {
             goal
         };
+        plan.guide_ns = guide_start.elapsed().as_nanos() as u64;
         plan.target = target;
         // The smallest QP with a slot for every chosen ellipse.
         let cfg = &self.cfg;
@@ -205,8 +215,12 @@ impl Planner {
         let mut guess = initial_guess(self.previous.as_deref(), x0, target, self.vmax * self.dt, self.n);
         let (mut u, mut failure) = ([0.0; 2], None);
         for it in 0..cfg.sqp_iterations {
+            let t = Instant::now();
             qp.linearise(x0, &guess, &chosen, gamma);
+            let t2 = Instant::now();
             let (solved, iterations) = qp.solve();
+            plan.linearise_ns += (t2 - t).as_nanos() as u64;
+            plan.qp_ns += t2.elapsed().as_nanos() as u64;
             plan.iterations = it + 1;
             plan.solver_iterations += iterations;
             if let Err(e) = solved {
