@@ -77,6 +77,11 @@ pub struct TrainArgs {
     /// samples need, hinged at 1: what calibration ranks).
     #[arg(long, default_value_t = 0.0, value_name = "W")]
     tail: f64,
+    /// Slot head: a V_t sample may only be covered by the components of its own obstacle's
+    /// clusters, and samples of an obstacle no cluster touches (perception missed it) are left
+    /// out. Needs data written by a datagen that labels each sample with its obstacle.
+    #[arg(long)]
+    own_obstacles: bool,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -296,6 +301,18 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         val_split.expect("--data is required"),
         calib_split.expect("--data is required"),
     );
+    if args.own_obstacles {
+        let unlabelled = [&train_split, &val_split]
+            .iter()
+            .any(|s| s.truth_obstacle.contains(&gmipc_ipc::dataset::UNKNOWN_OBSTACLE));
+        if head != Head::Slots || unlabelled {
+            return Err(Failure::input(
+                "--own-obstacles needs --head slots and data whose samples carry their obstacle \
+                 (truth_obstacle); regenerate it with this version's gmipc datagen"
+                    .to_string(),
+            ));
+        }
+    }
     scenarios.dedup();
     let scenario = scenarios.join("+");
     let opts = TrainOptions {
@@ -309,6 +326,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         area: if head == Head::Slots { args.area } else { 0.0 },
         keep: if head == Head::Slots { args.keep } else { 0.0 },
         tail: if head == Head::Slots { args.tail } else { 0.0 },
+        own_obstacles: args.own_obstacles,
         ..TrainOptions::default()
     };
     if !(args.max_trace > 0.0 && args.max_trace.is_finite()) {

@@ -111,11 +111,20 @@ fn generate_serial(
                 }
                 let state = state_vector(&step.map.robot);
                 let stride = step.truth_points.len().div_ceil(MAX_STORED_TRUTH).max(1);
-                split.push_step(
+                // V_t is the visible obstacles' samples back to back: label each with its own.
+                let labels: Vec<u8> = sim
+                    .visible()
+                    .iter()
+                    .flat_map(|&o| std::iter::repeat_n(o.min(254) as u8, sim.truth().samples(o).len()))
+                    .collect();
+                let known = labels.len() == step.truth_points.len();
+                split.push_labelled_step(
                     t,
                     step.cells,
                     state,
-                    step.truth_points.iter().step_by(stride).map(|p| [p.x, p.y]),
+                    step.truth_points.iter().enumerate().step_by(stride).map(|(i, p)| {
+                        ([p.x, p.y], if known { labels[i] } else { gmipc_ipc::dataset::UNKNOWN_OBSTACLE })
+                    }),
                 );
             },
         );

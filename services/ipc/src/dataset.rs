@@ -9,6 +9,8 @@
 //!   step_trial    I64 [N]         index of the step's trial (row of `free` and `trial_seeds`)
 //!   truth_offsets I64 [N + 1]     V_t of step n is truth_points[truth_offsets[n]..truth_offsets[n+1]]
 //!   truth_points  F32 [P, 2]      ground-truth footprint samples V_t, all steps back to back
+//!   truth_obstacle U8 [P]         the scene obstacle each sample lies on (255: unknown; files
+//!                                 written before it existed read back as all unknown)
 //!   free          U8  [T, H, W/8] Omega_neg of each trial's scene (1 = certainly free), packed alike
 //!   trial_seeds   I64 [T]         scene seed of each trial
 
@@ -31,6 +33,8 @@ pub struct Split {
     pub step_trial: Vec<i64>,
     pub truth_offsets: Vec<i64>,
     pub truth_points: Vec<[f32; 2]>,
+    /// Obstacle index of each truth point (`UNKNOWN_OBSTACLE` where not recorded).
+    pub truth_obstacle: Vec<u8>,
     /// Bit-packed free cells, one map per trial.
     pub free: Vec<u8>,
     pub trial_seeds: Vec<i64>,
@@ -71,6 +75,9 @@ pub struct SplitInfo {
 
 pub const FORMAT: &str = "gmipc-dataset-1";
 
+/// `truth_obstacle` of a sample whose obstacle was not recorded.
+pub const UNKNOWN_OBSTACLE: u8 = u8::MAX;
+
 /// A robot state as the `states` tensor stores it: x, y, vx, vy, goal x, goal y, heading.
 pub fn state_vector(r: &shared_types::RobotState) -> [f32; 7] {
     [r.position[0], r.position[1], r.velocity[0], r.velocity[1], r.goal[0], r.goal[1], r.heading]
@@ -106,6 +113,11 @@ impl Split {
         &self.truth_points[self.truth_offsets[n] as usize..self.truth_offsets[n + 1] as usize]
     }
 
+    /// The obstacle of each of `truth(n)`'s samples.
+    pub fn truth_obstacles(&self, n: usize) -> &[u8] {
+        &self.truth_obstacle[self.truth_offsets[n] as usize..self.truth_offsets[n + 1] as usize]
+    }
+
     /// The free cells of step `n`'s trial, unpacked into `out`.
     pub fn free_of(&self, n: usize, out: &mut [u8]) {
         let t = self.step_trial[n] as usize;
@@ -126,10 +138,24 @@ impl Split {
         state: [f32; 7],
         truth: impl IntoIterator<Item = [f32; 2]>,
     ) {
+        self.push_labelled_step(trial, map, state, truth.into_iter().map(|p| (p, UNKNOWN_OBSTACLE)));
+    }
+
+    /// `push_step` with the obstacle index of each truth point.
+    pub fn push_labelled_step(
+        &mut self,
+        trial: i64,
+        map: &[u8],
+        state: [f32; 7],
+        truth: impl IntoIterator<Item = ([f32; 2], u8)>,
+    ) {
         pack(map, &mut self.maps);
         self.states.push(state);
         self.step_trial.push(trial);
-        self.truth_points.extend(truth);
+        for (p, o) in truth {
+            self.truth_points.push(p);
+            self.truth_obstacle.push(o);
+        }
         self.truth_offsets.push(self.truth_points.len() as i64);
     }
 
@@ -142,6 +168,7 @@ impl Split {
         self.step_trial.extend(other.step_trial.iter().map(|t| t + trials));
         self.truth_offsets.extend(other.truth_offsets.iter().skip(1).map(|o| o + points));
         self.truth_points.extend(other.truth_points);
+        self.truth_obstacle.extend(other.truth_obstacle);
         self.free.extend(other.free);
         self.trial_seeds.extend(other.trial_seeds);
     }
@@ -162,6 +189,7 @@ impl Split {
                 vec![self.truth_points.len(), 2],
                 bytemuck::cast_slice(&self.truth_points),
             ),
+            ("truth_obstacle", "U8", vec![self.truth_obstacle.len()], &self.truth_obstacle),
         ];
         let mut header = serde_json::Map::new();
         let mut offset = 0usize;
@@ -235,6 +263,18 @@ impl Split {
         let (_, seeds) = get("trial_seeds", "I64", 1)?;
         let (_, offsets) = get("truth_offsets", "I64", 1)?;
         let (_, points) = get("truth_points", "F32", 2)?;
+        let points: Vec<[f32; 2]> = bytemuck::pod_collect_to_vec(points);
+        let truth_obstacle = match header.contains_key("truth_obstacle") {
+            true => get("truth_obstacle", "U8", 1)?.1.to_vec(),
+            false => vec![UNKNOWN_OBSTACLE; points.len()],
+        };
+        if truth_obstacle.len() != points.len() {
+            return Err(format!(
+                "truth_obstacle has {} entries for {} truth points",
+                truth_obstacle.len(),
+                points.len()
+            ));
+        }
         let split = Split {
             height: ms[1],
             width: ms[2] * 8,
@@ -242,7 +282,8 @@ impl Split {
             states: bytemuck::pod_collect_to_vec(states),
             step_trial: bytemuck::pod_collect_to_vec(step_trial),
             truth_offsets: bytemuck::pod_collect_to_vec(offsets),
-            truth_points: bytemuck::pod_collect_to_vec(points),
+            truth_points: points,
+            truth_obstacle,
             free: free.to_vec(),
             trial_seeds: bytemuck::pod_collect_to_vec(seeds),
         };
@@ -295,6 +336,12 @@ mod tests {
         map[9] = 1;
         s.push_step(t, &map, [1.0, 2.0, 0.1, 0.2, 4.0, 4.0, 0.5], [[0.5, 0.5], [0.6, 0.6]]);
         s.push_step(t, &[1; 16], [1.1, 2.0, 0.1, 0.2, 4.0, 4.0, 0.5], []);
+        s.push_labelled_step(
+            t,
+            &map,
+            [1.2, 2.0, 0.1, 0.2, 4.0, 4.0, 0.5],
+            [([0.5, 0.5], 0), ([2.0, 2.0], 3)],
+        );
         s
     }
 
@@ -305,6 +352,8 @@ mod tests {
         assert_eq!(back, s);
         assert_eq!(back.truth(0).len(), 2);
         assert!(back.truth(1).is_empty());
+        assert_eq!(back.truth_obstacles(0), [UNKNOWN_OBSTACLE; 2]);
+        assert_eq!(back.truth_obstacles(2), [0, 3]);
         let mut out = [9u8; 16];
         back.free_of(1, &mut out);
         assert_eq!(out, FREE);
@@ -320,10 +369,11 @@ mod tests {
         let mut a = sample();
         a.append(sample());
         let back = Split::from_safetensors(&a.to_safetensors()).unwrap();
-        assert_eq!((back.steps(), back.trials()), (4, 2));
-        assert_eq!(back.step_trial, [0, 0, 1, 1]);
-        assert_eq!(back.truth(2).len(), 2);
-        assert!(back.truth(3).is_empty());
+        assert_eq!((back.steps(), back.trials()), (6, 2));
+        assert_eq!(back.step_trial, [0, 0, 0, 1, 1, 1]);
+        assert_eq!(back.truth(3).len(), 2);
+        assert!(back.truth(4).is_empty());
+        assert_eq!(back.truth_obstacles(5), [0, 3]);
     }
 
     #[test]
@@ -333,5 +383,17 @@ mod tests {
             assert!(Split::from_safetensors(&bytes[..cut]).is_err(), "cut at {cut}");
         }
         assert!(Split::from_safetensors(b"\x10\0\0\0\0\0\0\0{not json at all}").is_err());
+    }
+
+    #[test]
+    fn files_without_obstacle_labels_read_back_as_unknown() {
+        let s = sample();
+        let mut bytes = s.to_safetensors();
+        // Rename the tensor in the header (same length), as a file written before it existed.
+        let at = bytes.windows(14).position(|w| w == b"truth_obstacle").unwrap();
+        bytes[at..at + 14].copy_from_slice(b"former_unused_");
+        let old = Split::from_safetensors(&bytes).unwrap();
+        assert_eq!(old.truth_obstacle, vec![UNKNOWN_OBSTACLE; s.truth_points.len()]);
+        assert_eq!(old.truth_points, s.truth_points);
     }
 }

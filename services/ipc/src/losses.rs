@@ -59,9 +59,25 @@ fn log1m_exp(s: Tensor<3>) -> Tensor<3> {
 
 /// Inclusion loss, eqs. (5)-(7): mean over V_t of -log p_cover.
 pub fn inclusion(m: &MixtureTensors, points: Tensor<3>, mask: Tensor<2>, tau: f64, s: f64) -> Tensor<1> {
+    inclusion_by(m, points, mask, None, tau, s)
+}
+
+/// `inclusion` where sample p may only be covered by the components `allowed` [B, P, K] marks
+/// with 1 (those of its own obstacle's clusters), or by any when `allowed` is None.
+pub fn inclusion_by(
+    m: &MixtureTensors,
+    points: Tensor<3>,
+    mask: Tensor<2>,
+    allowed: Option<Tensor<3>>,
+    tau: f64,
+    s: f64,
+) -> Tensor<1> {
     let [b, p, _] = points.dims();
     let k = m.weights.dims()[1];
-    let log_not_q = log_sigmoid((mahalanobis(m, points) - tau) / s); // log(1 - q_i(y)): [B, P, K]
+    let mut log_not_q = log_sigmoid((mahalanobis(m, points) - tau) / s); // log(1 - q_i(y)): [B, P, K]
+    if let Some(a) = allowed {
+        log_not_q = log_not_q * a;
+    }
     let weighted = (log_not_q * m.weights.clone().reshape([b, 1, k])).sum_dim(2); // S: [B, P, 1]
     let log_cover = log1m_exp(weighted.clamp_max(0.0)).reshape([b, p]);
     masked_mean(log_cover.neg(), mask)
@@ -97,19 +113,19 @@ pub fn empty(
 
 /// The tail that split-conformal calibration ranks (slot heads): per step, the mean of the
 /// largest `frac` of the V_t samples' needed scales (d^2 / tau to the nearest component whose
-/// `present` [B, K] is 1), hinged in log space at 1: zero when that tail is covered as trained,
-/// ln(scale) otherwise. It pushes on the samples that would set the calibrated scale.
+/// `present` [B, 1, K] is 1, or [B, P, K] per sample), hinged in log space at 1: zero when
+/// that tail is covered as trained, ln(scale) otherwise. It pushes on the samples that would
+/// set the calibrated scale.
 pub fn tail(
     m: &MixtureTensors,
     points: Tensor<3>,
     mask: Tensor<2>,
-    present: Tensor<2>,
+    present: Tensor<3>,
     tau: f64,
     frac: f64,
 ) -> Tensor<1> {
     let [b, p, _] = points.dims();
-    let k = m.weights.dims()[1];
-    let absent = (present.neg() + 1.0).reshape([b, 1, k]) * 1e4;
+    let absent = (present.neg() + 1.0) * 1e4;
     let need = (mahalanobis(m, points) / tau + absent).min_dim(2).reshape([b, p]) * mask;
     let top = ((p as f64 * frac).ceil() as usize).clamp(1, p);
     need.topk(top, 1).mean_dim(1).reshape([b]).clamp_min(1.0).log()
@@ -237,16 +253,37 @@ mod tests {
         let pts = t3(vec![0.5, 0.0, 1.0, 0.0, 2.0, 0.0, 3.0, 0.0], [1, 4, 2], &d);
         let mask = t2(vec![1.0; 4], [1, 4], &d);
         let present = t2(vec![1.0], [1, 1], &d);
-        let got = scalar(tail(&unit(1.0, &d), pts.clone(), mask.clone(), present, 1.0, 0.5));
+        let got = scalar(tail(&unit(1.0, &d), pts.clone(), mask.clone(), present.unsqueeze_dim(1), 1.0, 0.5));
         assert!((got - 6.5f64.ln()).abs() < 1e-5, "{got}");
         // Covered tail: zero. An absent component covers nothing.
         let inside = t3(vec![0.1, 0.0, 0.2, 0.0], [1, 2, 2], &d);
         let m2 = t2(vec![1.0; 2], [1, 2], &d);
         assert_eq!(
-            scalar(tail(&unit(1.0, &d), inside.clone(), m2.clone(), t2(vec![1.0], [1, 1], &d), 1.0, 0.5)),
+            scalar(tail(&unit(1.0, &d), inside.clone(), m2.clone(), t3(vec![1.0], [1, 1, 1], &d), 1.0, 0.5)),
             0.0
         );
-        assert!(scalar(tail(&unit(1.0, &d), inside, m2, t2(vec![0.0], [1, 1], &d), 1.0, 0.5)) > 9.0);
+        assert!(scalar(tail(&unit(1.0, &d), inside, m2, t3(vec![0.0], [1, 1, 1], &d), 1.0, 0.5)) > 9.0);
+    }
+
+    #[test]
+    fn a_sample_is_covered_only_by_the_components_it_is_assigned_to() {
+        let d = dev();
+        // Two unit components, at the origin and at (10, 0); one sample on each.
+        let m = MixtureTensors {
+            means: t3(vec![0.0, 0.0, 10.0, 0.0], [1, 2, 2], &d),
+            covs: t3(vec![1.0, 0.0, 1.0, 1.0, 0.0, 1.0], [1, 2, 3], &d),
+            weights: t2(vec![1.0, 1.0], [1, 2], &d),
+        };
+        let pts = t3(vec![0.0, 0.0, 10.0, 0.0], [1, 2, 2], &d);
+        let mask = t2(vec![1.0, 1.0], [1, 2], &d);
+        let any = scalar(inclusion(&m, pts.clone(), mask.clone(), 5.991, 0.5));
+        let own = t3(vec![1.0, 0.0, 0.0, 1.0], [1, 2, 2], &d);
+        let crossed = t3(vec![0.0, 1.0, 1.0, 0.0], [1, 2, 2], &d);
+        let by_own = scalar(inclusion_by(&m, pts.clone(), mask.clone(), Some(own), 5.991, 0.5));
+        let by_crossed = scalar(inclusion_by(&m, pts, mask, Some(crossed), 5.991, 0.5));
+        assert!((any - by_own).abs() < 1e-4, "{any} vs {by_own}");
+        // Each sample now only counts the other obstacle's component, 10 m away.
+        assert!(by_crossed > 5.0 && any < 0.01, "{by_crossed} {any}");
     }
 
     /// Central differences against autodiff for all three losses w.r.t. means and covariances.

@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::dataset::Split;
-use crate::losses::{MixtureTensors, empty, inclusion, nll, tail};
+use crate::losses::{MixtureTensors, empty, inclusion_by, nll, tail};
 use crate::model::{Architecture, GmIpc, STATE_FEATURES, state_features};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -48,6 +48,12 @@ pub struct TrainOptions {
     /// each step's V_t samples.
     #[serde(default)]
     pub tail: f64,
+    /// Slot heads only: each V_t sample may only be covered by the components of the clusters
+    /// of its own obstacle (perceived cells within `KEEP_MARGIN`), and samples of an obstacle
+    /// no cluster touches (a perception miss) are left out, so one cluster is never taught to
+    /// stretch over another obstacle. Needs data with obstacle labels (`truth_obstacle`).
+    #[serde(default)]
+    pub own_obstacles: bool,
 }
 
 /// The tail loss looks at this fraction of each step's samples: a step is valid with 95 % of
@@ -81,6 +87,7 @@ impl Default for TrainOptions {
             area: 0.0,
             keep: 0.0,
             tail: 0.0,
+            own_obstacles: false,
         }
     }
 }
@@ -106,8 +113,10 @@ pub struct Batch {
     pub free_mask: Tensor<2>,
     /// Footprint area of each sample's V_t (m^2): [B].
     pub footprint: Tensor<1>,
-    /// V_t as drawn (the first `points` of each sample), for the keep labels.
+    /// V_t as drawn (the first `points` of each sample), for the keep labels, and the obstacle
+    /// of each drawn sample.
     drawn: Vec<Vec<[f32; 2]>>,
+    drawn_obstacle: Vec<Vec<u8>>,
 }
 
 /// One of the 8 symmetries of the square (rotation by `rot` quarter turns after an optional
@@ -184,6 +193,7 @@ pub fn batch_with(
     let mut map = vec![0u8; cells];
     let mut footprint = Vec::with_capacity(b);
     let mut drawn = Vec::with_capacity(b);
+    let mut drawn_obstacle = Vec::with_capacity(b);
     let mut free_map = vec![0u8; cells];
     let cs = 10.0 / g as f32;
     for (j, &n) in idx.iter().enumerate() {
@@ -207,15 +217,18 @@ pub fn batch_with(
         states.extend(state_features(&[p[0], p[1], v[0], v[1], goal[0], goal[1], tf.heading(st[6])]));
         let truth = split.truth(n);
         footprint.push(truth.len() as f32 * SAMPLE_AREA);
-        let mut mine = Vec::with_capacity(np);
+        let labels = split.truth_obstacles(n);
+        let (mut mine, mut theirs) = (Vec::with_capacity(np), Vec::with_capacity(np));
         for k in 0..np.min(truth.len()) {
-            let p = if truth.len() <= np { truth[k] } else { truth[rng.random_range(0..truth.len())] };
-            let p = tf.point(p);
+            let i = if truth.len() <= np { k } else { rng.random_range(0..truth.len()) };
+            let p = tf.point(truth[i]);
             pts[(j * np + k) * 2..(j * np + k) * 2 + 2].copy_from_slice(&p);
             pmask[j * np + k] = 1.0;
             mine.push(p);
+            theirs.push(labels[i]);
         }
         drawn.push(mine);
+        drawn_obstacle.push(theirs);
         // Half hard negatives (free cells within 1.5 m of the obstacle points), half from the
         // whole arena, so no component can park in free space far from the obstacles.
         split.free_of(n, &mut free_map);
@@ -254,6 +267,7 @@ pub fn batch_with(
         free_mask: Tensor::from_data(t(fmask, vec![b, nf]), device),
         footprint: Tensor::from_data(t(footprint, vec![b]), device),
         drawn,
+        drawn_obstacle,
     }
 }
 
@@ -267,7 +281,16 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
         }
         other => (other.forward(b.maps.clone(), b.states.clone()), None),
     };
-    let incl = inclusion(&m, b.points.clone(), b.point_mask.clone(), tau, opts.smoothing).mean();
+    let owners = match &slots {
+        Some(inputs) if opts.own_obstacles => Some(assignment(inputs, b, m.weights.dims()[1])),
+        _ => None,
+    };
+    let (allowed, point_mask) = match owners {
+        Some((a, mask)) => (Some(a), mask),
+        None => (None, b.point_mask.clone()),
+    };
+    let incl =
+        inclusion_by(&m, b.points.clone(), point_mask.clone(), allowed.clone(), tau, opts.smoothing).mean();
     let mut total = incl.clone();
     if let Some(inputs) = &slots {
         if opts.area > 0.0 {
@@ -278,14 +301,8 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
             total = total + keep_loss(&m, inputs, b).mean() * opts.keep;
         }
         if opts.tail > 0.0 {
-            let t = tail(
-                &m,
-                b.points.clone(),
-                b.point_mask.clone(),
-                inputs.component_mask.clone(),
-                tau,
-                TAIL_FRACTION,
-            );
+            let present = allowed.clone().unwrap_or_else(|| inputs.component_mask.clone().unsqueeze_dim(1));
+            let t = tail(&m, b.points.clone(), point_mask.clone(), present, tau, TAIL_FRACTION);
             total = total + t.mean() * opts.tail;
         }
     }
@@ -298,6 +315,50 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
                 * opts.beta;
     }
     (total, incl)
+}
+
+/// Which components may cover each drawn sample ([B, P, K], 1 = allowed) and the point mask
+/// with the samples of untouched obstacles left out: see `TrainOptions::own_obstacles`.
+/// Unlabelled samples may be covered by any component, as without the option.
+fn assignment(inputs: &crate::slot_net::SlotInputs, b: &Batch, k: usize) -> (Tensor<3>, Tensor<2>) {
+    use crate::dataset::UNKNOWN_OBSTACLE;
+    use crate::slot_net::PER_SLOT;
+    let device = b.points.device();
+    let [n, p] = b.point_mask.dims();
+    let mut mask: Vec<f32> =
+        b.point_mask.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+    mask.resize(n * p, 0.0);
+    let mut allowed = vec![1f32; n * p * k];
+    for (j, slots) in inputs.slots.iter().enumerate() {
+        let (pts, labels) = (&b.drawn[j], &b.drawn_obstacle[j]);
+        // Slots each obstacle's drawn samples touch.
+        let mut touched: std::collections::BTreeMap<u8, Vec<bool>> = Default::default();
+        for (q, &o) in pts.iter().zip(labels) {
+            if o == UNKNOWN_OBSTACLE {
+                continue;
+            }
+            let t = touched.entry(o).or_insert_with(|| vec![false; slots.len()]);
+            for (s, slot) in slots.iter().enumerate() {
+                t[s] = t[s] || slot.near([q[0] as f64, q[1] as f64], KEEP_MARGIN);
+            }
+        }
+        for (i, &o) in labels.iter().enumerate() {
+            let Some(t) = touched.get(&o) else { continue };
+            let row = &mut allowed[(j * p + i) * k..(j * p + i + 1) * k];
+            row.fill(0.0);
+            for (s, _) in t.iter().enumerate().filter(|(_, hit)| **hit) {
+                row[s * PER_SLOT..((s + 1) * PER_SLOT).min(k)].fill(1.0);
+            }
+            if !t.contains(&true) {
+                mask[j * p + i] = 0.0;
+                row.fill(1.0);
+            }
+        }
+    }
+    (
+        Tensor::from_data(TensorData::new(allowed, [n, p, k]), &device),
+        Tensor::from_data(TensorData::new(mask, [n, p]), &device),
+    )
 }
 
 /// Sum of the served components' tau-ellipse areas (pi tau sqrt(det Sigma)), an upper bound

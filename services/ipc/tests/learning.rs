@@ -242,3 +242,44 @@ fn a_sidecar_without_max_trace_reads_as_the_default_cap() {
     assert_eq!(info.architecture.max_trace, gmipc_ipc::model::DEFAULT_MAX_TRACE);
     let _ = std::fs::remove_dir_all(d);
 }
+
+/// `split(n, 0)` with each step's V_t labelled obstacle 0, plus `extra` samples of a second
+/// obstacle (1) far from every perceived cell: one the camera saw but perception missed.
+fn labelled(n: usize, extra: &[[f32; 2]]) -> Split {
+    let plain = split(n, 0.0);
+    let mut s = Split::new(GRID, GRID);
+    let mut map = vec![0u8; GRID * GRID];
+    let mut free = vec![0u8; GRID * GRID];
+    for k in 0..n {
+        plain.map(k, &mut map);
+        plain.free_of(k, &mut free);
+        let t = s.push_trial(k as u64, &free);
+        let own = plain.truth(k).iter().map(|p| (*p, 0u8));
+        s.push_labelled_step(t, &map, plain.states[k], own.chain(extra.iter().map(|p| (*p, 1u8))));
+    }
+    s
+}
+
+#[test]
+fn with_own_obstacles_an_obstacle_no_cluster_touches_leaves_the_inclusion_loss_alone() {
+    use gmipc_ipc::train::losses;
+    let device = Device::flex();
+    device.seed(5);
+    let model = GmIpc::new(&slot_arch(), &device);
+    // Few enough samples that every one is drawn, so the batches hold the same points.
+    let o = TrainOptions { points: 4096, ..opts() };
+    let own = TrainOptions { own_obstacles: true, ..o.clone() };
+    let missed: Vec<[f32; 2]> = (0..40).map(|i| [3.5 + 0.02 * i as f32, -4.0]).collect();
+    let incl = |data: &Split, opts: &TrainOptions| {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let b = batch(data, &[0, 1, 2], opts, &mut rng, &device);
+        losses(&model, &b, opts).1.into_data().try_into_vec_as::<f64>().unwrap()[0]
+    };
+    let alone = incl(&labelled(3, &[]), &o);
+    // Without the option the missed obstacle counts, and nothing near it covers it.
+    assert!(incl(&labelled(3, &missed), &o) > alone + 0.1);
+    // With it, the missed obstacle is a perception miss left out of training.
+    let with = incl(&labelled(3, &missed), &own);
+    assert!((with - alone).abs() < 1e-4, "{with} vs {alone}");
+    assert!((incl(&labelled(3, &[]), &own) - alone).abs() < 1e-4);
+}
