@@ -46,14 +46,16 @@ pub struct Args {
     gamma: String,
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// Slot heads: serve a cluster's components from this keep weight on (the sidecar's
+    /// `serve_weight`), calibrated and written together with the scale.
+    #[arg(long, value_name = "W")]
+    serve_weight: Option<f64>,
     /// Print the scale, write nothing.
     #[arg(long)]
     dry_run: bool,
 }
 
 pub fn run(a: Args) -> Result<(), Failure> {
-    let model = a.model.to_string_lossy().into_owned();
-    let spec = crate::eval_cmd::spec(&model, a.scenario, a.trials, a.seed, &a.config, &a.gamma, false)?;
     let info = persist::load_info(&a.model).map_err(Failure::input)?;
     if !(a.tolerance >= 0.0) || a.rounds == 0 {
         return Err(Failure::input("--rounds must be at least 1 and --tolerance at least 0"));
@@ -67,8 +69,41 @@ pub fn run(a: Args) -> Result<(), Failure> {
             a.epsilon, a.quantile
         )));
     }
+    if a.serve_weight.is_some_and(|w| !(0.0..1.0).contains(&w)) {
+        return Err(Failure::input(format!("--serve-weight must be in [0, 1), got {:?}", a.serve_weight)));
+    }
+    // A new serve weight is tried on a copy, so a failed calibration leaves the model as it was.
+    let scratch = std::env::temp_dir().join(format!("gmipc-calibrate-serve-{}", std::process::id()));
+    let driven = match a.serve_weight {
+        Some(w) => {
+            let copy = scratch.join("model.safetensors");
+            std::fs::create_dir_all(&scratch)
+                .and_then(|_| std::fs::copy(&a.model, &copy).map(|_| ()))
+                .map_err(|e| Failure::runtime(format!("cannot copy {}: {e}", a.model.display())))?;
+            let trial = persist::ModelInfo { serve_weight: Some(w), ..info.clone() };
+            persist::save_info(&trial, &copy).map_err(Failure::runtime)?;
+            copy
+        }
+        None => a.model.clone(),
+    };
+    let info = persist::ModelInfo { serve_weight: a.serve_weight.or(info.serve_weight), ..info };
+    let result = calibrate(&a, &driven, info);
+    let _ = std::fs::remove_dir_all(&scratch);
+    result
+}
+
+fn calibrate(a: &Args, driven: &std::path::Path, info: persist::ModelInfo) -> Result<(), Failure> {
+    let spec = crate::eval_cmd::spec(
+        &a.model.to_string_lossy(),
+        a.scenario,
+        a.trials,
+        a.seed,
+        &a.config,
+        &a.gamma,
+        false,
+    )?;
     let req = Request {
-        model: &a.model,
+        model: driven,
         scenario: a.scenario,
         seeds: a.seed..a.seed + a.trials as u64,
         config: &spec.config,

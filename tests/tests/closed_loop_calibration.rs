@@ -74,3 +74,24 @@ fn bad_arguments_are_input_errors_that_name_the_input() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("absent"), "{}", String::from_utf8_lossy(&o.stderr));
     let _ = std::fs::remove_dir_all(model.parent().unwrap());
 }
+
+#[test]
+fn a_serve_weight_is_calibrated_on_a_copy_and_written_with_the_scale() {
+    let model = chair_copy("serve");
+    let side = model.with_extension("json");
+    let (weights, before) = (std::fs::read(&model).unwrap(), json(&side));
+    assert_ne!(before["serve_weight"].as_f64(), Some(0.1));
+    let dry = calibrate(&model, &["--serve-weight", "0.1", "--dry-run"]);
+    assert!(dry.status.success(), "{}", String::from_utf8_lossy(&dry.stderr));
+    assert_eq!(json(&side), before, "--dry-run changed the sidecar");
+    let o = calibrate(&model, &["--serve-weight", "0.1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let after = json(&side);
+    assert_eq!(after["serve_weight"].as_f64(), Some(0.1), "{after}");
+    assert_eq!(after["calibration"]["before"]["cov_scale"], before["cov_scale"]);
+    assert_eq!(std::fs::read(&model).unwrap(), weights, "the weights were rewritten");
+    let bad = calibrate(&model, &["--serve-weight", "1.5"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--serve-weight"));
+    let _ = std::fs::remove_dir_all(model.parent().unwrap());
+}
