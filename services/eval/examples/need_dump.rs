@@ -6,13 +6,10 @@
 //!
 //! `cargo run --release -p gmipc-eval --example need_dump -- MODEL SCENARIO FIRST_SEED TRIALS [CONFIG] > need.csv`
 
+mod dump;
+
 use gmipc_eval::metrics::Precisions;
-use gmipc_ipc::{Provider, ProviderKind};
-use gmipc_sim::{Scenario, Scene};
-use gpu_kernels::Compute;
-use shared_types::config::{ComputePolicy, Config};
 use shared_types::{Component, GridSpec, Point2};
-use std::io::Write;
 
 /// A visible obstacle counts as perceived when an occupied cell lies this close to its footprint.
 const PERCEIVED_MARGIN: f64 = 0.3;
@@ -49,101 +46,58 @@ fn axes(c: &Component) -> (f64, f64, f64) {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let (Some([model, scenario, seed, trials]), config) = (args.get(..4), args.get(4)) else {
-        eprintln!("usage: need_dump MODEL SCENARIO FIRST_SEED TRIALS [CONFIG]");
-        std::process::exit(2);
-    };
-    let parsed = (scenario.parse::<Scenario>(), seed.parse::<u64>(), trials.parse::<u64>());
-    let (Ok(scenario), Ok(seed), Ok(trials)) = parsed else {
-        eprintln!("need_dump: bad scenario {scenario:?}, seed {seed:?} or trial count {trials:?}");
-        std::process::exit(2);
-    };
-    let config = match config.map(|p| Config::load(std::path::Path::new(p))) {
-        None => Config::default(),
-        Some(Ok(c)) => c,
-        Some(Err(e)) => {
-            eprintln!("need_dump: {e}");
-            std::process::exit(2);
-        }
-    };
-    let tau = gmipc_planner::chi2_2(config.ipc.rho);
-    let mut provider = match Provider::new(ProviderKind::Model(model.into()), &config) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("need_dump: {e}");
-            std::process::exit(1);
-        }
-    };
-    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
-    // A closed pipe (`| head`) ends the dump quietly.
-    let mut emit = |line: std::fmt::Arguments<'_>| {
-        if writeln!(out, "{line}").is_err() {
-            std::process::exit(0);
-        }
-    };
-    emit(format_args!("{HEADER}"));
-    for t in seed..seed + trials {
-        let Ok(compute) = Compute::new(ComputePolicy::Cpu) else { return };
-        let scene = Scene::generate(scenario, t);
-        gmipc_eval::runner::run_trial_with(
-            scene,
-            &config,
-            &mut provider,
-            compute,
-            t,
-            |_, u| u,
-            |sim, s| {
-                if s.truth_points.is_empty() || !s.cells.contains(&1) {
-                    return;
+    let mut dump = dump::Dump::from_args("need_dump");
+    let tau = gmipc_planner::chi2_2(dump.config.ipc.rho);
+    dump.header(HEADER);
+    dump.run(|t, sim, s, emit| {
+            if s.truth_points.is_empty() || !s.cells.contains(&1) {
+                return;
+            }
+            let comps = s.mixture.active();
+            let single: Vec<Precisions> =
+                comps.iter().map(|c| Precisions::new(std::slice::from_ref(c))).collect();
+            let mut per: Vec<Vec<f64>> = vec![Vec::new(); comps.len()];
+            let mut all = Vec::new();
+            for p in s.truth_points.iter().step_by(s.truth_points.len().div_ceil(1024).max(1)) {
+                let nearest =
+                    single.iter().map(|q| q.nearest_d2(p)).enumerate().min_by(|a, b| a.1.total_cmp(&b.1));
+                let Some((i, d2)) = nearest else { continue };
+                all.push(d2 / tau);
+                per[i].push(d2 / tau);
+            }
+            let step95 = quantile(&mut all, 0.95);
+            let prec = Precisions::new(comps);
+            let (mut unperceived, mut perceived) = (0, Vec::new());
+            for &o in sim.visible() {
+                let samples = sim.truth().samples(o);
+                if !samples.iter().step_by(7).any(|p| near_occupied(&s.map.grid, s.cells, p)) {
+                    unperceived += 1;
+                    continue;
                 }
-                let comps = s.mixture.active();
-                let single: Vec<Precisions> =
-                    comps.iter().map(|c| Precisions::new(std::slice::from_ref(c))).collect();
-                let mut per: Vec<Vec<f64>> = vec![Vec::new(); comps.len()];
-                let mut all = Vec::new();
-                for p in s.truth_points.iter().step_by(s.truth_points.len().div_ceil(1024).max(1)) {
-                    let nearest =
-                        single.iter().map(|q| q.nearest_d2(p)).enumerate().min_by(|a, b| a.1.total_cmp(&b.1));
-                    let Some((i, d2)) = nearest else { continue };
-                    all.push(d2 / tau);
-                    per[i].push(d2 / tau);
-                }
-                let step95 = quantile(&mut all, 0.95);
-                let prec = Precisions::new(comps);
-                let (mut unperceived, mut perceived) = (0, Vec::new());
-                for &o in sim.visible() {
-                    let samples = sim.truth().samples(o);
-                    if !samples.iter().step_by(7).any(|p| near_occupied(&s.map.grid, s.cells, p)) {
-                        unperceived += 1;
-                        continue;
-                    }
-                    let stride = samples.len().div_ceil(512).max(1);
-                    perceived.extend(samples.iter().step_by(stride).map(|p| prec.nearest_d2(p) / tau));
-                }
-                let step95p = quantile(&mut perceived, 0.95);
-                let r = s.map.robot;
-                let cells = s.cells.iter().filter(|&&c| c == 1).count();
-                for (i, c) in comps.iter().enumerate() {
-                    let (major, minor, det) = axes(c);
-                    let (dx, dy) = ((c.mean[0] - r.position[0]) as f64, (c.mean[1] - r.position[1]) as f64);
-                    let pi = std::f64::consts::PI;
-                    let bearing = (dy.atan2(dx) - r.heading as f64 + pi).rem_euclid(2.0 * pi) - pi;
-                    let n = per[i].len();
-                    let (a, b, d) =
-                        (quantile(&mut per[i], 0.5), quantile(&mut per[i], 0.95), quantile(&mut per[i], 1.0));
-                    emit(format_args!(
-                        "{t},{},{i},{},{:.4},{:.4},{:.3},{:.3},{major:.3},{minor:.3},{cells},{n},{a:.4},{b:.4},{d:.4},{step95:.4},{},{unperceived},{step95p:.4}",
-                        s.seq,
-                        comps.len(),
-                        c.weight,
-                        pi * det.max(0.0).sqrt() * tau,
-                        dx.hypot(dy),
-                        bearing,
-                        s.truth.visible_obstacles,
-                    ));
-                }
-            },
-        );
-    }
+                let stride = samples.len().div_ceil(512).max(1);
+                perceived.extend(samples.iter().step_by(stride).map(|p| prec.nearest_d2(p) / tau));
+            }
+            let step95p = quantile(&mut perceived, 0.95);
+            let r = s.map.robot;
+            let cells = s.cells.iter().filter(|&&c| c == 1).count();
+            for (i, c) in comps.iter().enumerate() {
+                let (major, minor, det) = axes(c);
+                let (dx, dy) = ((c.mean[0] - r.position[0]) as f64, (c.mean[1] - r.position[1]) as f64);
+                let pi = std::f64::consts::PI;
+                let bearing = (dy.atan2(dx) - r.heading as f64 + pi).rem_euclid(2.0 * pi) - pi;
+                let n = per[i].len();
+                let (a, b, d) =
+                    (quantile(&mut per[i], 0.5), quantile(&mut per[i], 0.95), quantile(&mut per[i], 1.0));
+                emit(format_args!(
+                    "{t},{},{i},{},{:.4},{:.4},{:.3},{:.3},{major:.3},{minor:.3},{cells},{n},{a:.4},{b:.4},{d:.4},{step95:.4},{},{unperceived},{step95p:.4}",
+                    s.seq,
+                    comps.len(),
+                    c.weight,
+                    pi * det.max(0.0).sqrt() * tau,
+                    dx.hypot(dy),
+                    bearing,
+                    s.truth.visible_obstacles,
+                ));
+            }
+    });
 }
