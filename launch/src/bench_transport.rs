@@ -1,6 +1,8 @@
 //! `gmipc bench transport`: one hop between two processes for payloads of 1 KiB, 300 KiB (one
 //! 160 x 120 cloud) and 4 MiB. iceoryx2: the producer writes straight into the loaned sample,
 //! the receiver is woken by the paired event (no busy polling) and reads the payload in place.
+//! Floor: a bare iceoryx2 event with no payload (the producer writes the same words into a
+//! private buffer first, so the receiver has slept as long), the least any hop can cost.
 //! Baseline: the same exchange over a Unix domain socket, which copies the bytes into the
 //! kernel and out again. Write, hop (transport) and read are timed separately on
 //! CLOCK_MONOTONIC, shared by both processes.
@@ -11,7 +13,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use gmipc_bus::{Bus, Publisher, SlicePublisher, SliceSubscriber, Subscriber};
+use gmipc_bus::{Bell, BellListener, Bus, Publisher, SlicePublisher, SliceSubscriber, Subscriber};
 use serde_json::json;
 use shared_types::bench::{BENCH_MAX_WORDS, BenchPing, BenchPong, bench_word};
 use shared_types::monotonic_ns;
@@ -46,7 +48,7 @@ pub struct TransportArgs {
 pub struct PeerArgs {
     #[arg(long)]
     run_id: String,
-    /// `ipc` or a Unix socket path.
+    /// `ipc`, `event` or a Unix socket path.
     #[arg(long)]
     via: String,
     #[arg(long)]
@@ -77,6 +79,19 @@ pub fn peer(a: PeerArgs) -> Result<(), Failure> {
             let seq = ping.header().seq;
             drop(ping);
             pongs.send(&BenchPong { seq, received_ns, read_ns, checksum }).map_err(err)?;
+        }
+        return Ok(());
+    }
+    if a.via == "event" {
+        let bus = Bus::open(&a.run_id, "bench-peer").map_err(err)?;
+        let bell = BellListener::new(&bus, "bench/bell").map_err(err)?;
+        let pongs = Publisher::<BenchPong>::new(&bus, "bench/pong").map_err(err)?;
+        println!("ready");
+        std::io::stdout().flush().map_err(err)?;
+        for seq in 0..a.count as u64 {
+            bell.wait(WAIT).map_err(err)?;
+            let received_ns = monotonic_ns();
+            pongs.send(&BenchPong { seq, received_ns, read_ns: received_ns, checksum: 0 }).map_err(err)?;
         }
         return Ok(());
     }
@@ -146,12 +161,9 @@ fn pace(start: std::time::Instant, period: Duration, seq: u64) {
     }
 }
 
-fn over_ipc(words: usize, count: usize, period: Duration) -> Result<Times, Failure> {
-    let run_id = format!("bench-{}-{words}", std::process::id());
-    let bus = Bus::open(&run_id, "bench").map_err(err)?;
-    let pings = SlicePublisher::<BenchPing, u64>::new(&bus, "bench/ping", words).map_err(err)?;
-    let mut pongs = Subscriber::<BenchPong>::new(&bus, "bench/pong").map_err(err)?;
-    let mut child = spawn_peer(&run_id, "ipc", count)?;
+/// Starts the bus peer and waits for its `ready`.
+fn start_bus_peer(run_id: &str, via: &str, count: usize) -> Result<Child, Failure> {
+    let mut child = spawn_peer(run_id, via, count)?;
     let mut line = String::new();
     let mut out = std::io::BufReader::new(child.stdout.take().expect("piped"));
     std::io::BufRead::read_line(&mut out, &mut line).map_err(err)?;
@@ -159,6 +171,15 @@ fn over_ipc(words: usize, count: usize, period: Duration) -> Result<Times, Failu
         let _ = child.kill();
         return Err(err(format!("benchmark peer did not start ({line:?})")));
     }
+    Ok(child)
+}
+
+fn over_ipc(words: usize, count: usize, period: Duration) -> Result<Times, Failure> {
+    let run_id = format!("bench-{}-{words}", std::process::id());
+    let bus = Bus::open(&run_id, "bench").map_err(err)?;
+    let pings = SlicePublisher::<BenchPing, u64>::new(&bus, "bench/ping", words).map_err(err)?;
+    let mut pongs = Subscriber::<BenchPong>::new(&bus, "bench/pong").map_err(err)?;
+    let mut child = start_bus_peer(&run_id, "ipc", count)?;
     let mut times = Vec::with_capacity(count);
     let start = std::time::Instant::now();
     for seq in 0..count as u64 {
@@ -179,6 +200,36 @@ fn over_ipc(words: usize, count: usize, period: Duration) -> Result<Times, Failu
         let pong = *pongs.recv(WAIT).map_err(err)?;
         check(&pong, seq, words)?;
         times.push(split(t0, written, stamps.sent_ns, stamps.notified_ns, &pong));
+    }
+    child.wait().map_err(err)?;
+    Ok(times)
+}
+
+/// The floor: the same words written into a private buffer, then only the event rung.
+fn over_event(words: usize, count: usize, period: Duration) -> Result<Times, Failure> {
+    let run_id = format!("bench-{}-{words}-event", std::process::id());
+    let bus = Bus::open(&run_id, "bench").map_err(err)?;
+    let bell = Bell::new(&bus, "bench/bell").map_err(err)?;
+    let mut pongs = Subscriber::<BenchPong>::new(&bus, "bench/pong").map_err(err)?;
+    let mut child = start_bus_peer(&run_id, "event", count)?;
+    let mut buf = vec![0u64; words];
+    let mut times = Vec::with_capacity(count);
+    let start = std::time::Instant::now();
+    for seq in 0..count as u64 {
+        pace(start, period, seq);
+        let t0 = monotonic_ns();
+        for (k, w) in buf.iter_mut().enumerate() {
+            *w = bench_word(seq, k);
+        }
+        std::hint::black_box(&buf);
+        let written = monotonic_ns();
+        bell.ring().map_err(err)?;
+        let notified = monotonic_ns();
+        let pong = *pongs.recv(WAIT).map_err(err)?;
+        if pong.seq != seq {
+            return Err(err(format!("reply {} for event {seq}", pong.seq)));
+        }
+        times.push(split(t0, written, written, notified, &pong));
     }
     child.wait().map_err(err)?;
     Ok(times)
@@ -238,11 +289,11 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
     );
     let (mut rows, mut splits) = (Vec::new(), Vec::new());
     for words in SIZES {
-        for via in ["iceoryx2", "uds"] {
-            let all = if via == "iceoryx2" {
-                over_ipc(words, timed + warm, period)?
-            } else {
-                over_socket(words, timed + warm, period)?
+        for via in ["iceoryx2", "event only", "uds"] {
+            let all = match via {
+                "iceoryx2" => over_ipc(words, timed + warm, period)?,
+                "event only" => over_event(words, timed + warm, period)?,
+                _ => over_socket(words, timed + warm, period)?,
             };
             let t: Times = all[warm..].to_vec();
             let s: Vec<[f64; 2]> = [0, 1, 2, HOP_PLUS_READ].iter().map(|&c| stats(&t, c)).collect();
@@ -286,9 +337,15 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
     let flat = get(big, "iceoryx2", "hop_us") / get(small, "iceoryx2", "hop_us");
     let speedup = get(big, "uds", "hop_plus_read_us") / get(big, "iceoryx2", "hop_plus_read_us");
     println!("iceoryx2 hop at 4 MiB / at 1 KiB: {flat:.2}x (target <= 1.5x)");
+    let over_floor: Vec<f64> =
+        SIZES.iter().map(|&w| get(w * 8, "iceoryx2", "hop_us") - get(w * 8, "event only", "hop_us")).collect();
+    println!(
+        "iceoryx2 hop above the bare event's, p50 us: {:.1} at 1 KiB, {:.1} at 300 KiB, {:.1} at 4 MiB",
+        over_floor[0], over_floor[1], over_floor[2]
+    );
     println!("4 MiB hop + read, socket / iceoryx2: {speedup:.1}x (target >= 3x)");
     let doc = json!({ "bench": "transport", "quick": a.quick, "period_us": a.period_us, "rows": rows, "hop_4mib_over_1kib": flat,
-        "hop_plus_read_4mib_socket_over_iceoryx2": speedup, "units": "microseconds [p50, p99]" });
+        "hop_plus_read_4mib_socket_over_iceoryx2": speedup, "hop_above_event_only_us": over_floor, "units": "microseconds [p50, p99]" });
     crate::bench::write_outputs(&a.out, "transport", &doc, &plot(&rows))
 }
 
@@ -308,7 +365,9 @@ fn plot(rows: &[serde_json::Value]) -> gmipc_eval::Canvas {
     let to = |b: f64, us: f64| {
         [x0 + (b.log10() - lx0) / (lx1 - lx0) * (x1 - x0), y0 - us.max(1.0).log10() / ly1 * (y0 - y1)]
     };
-    for (via, colour, label_y) in [("iceoryx2", [120, 60, 170], 40), ("uds", [230, 140, 30], 54)] {
+    for (via, colour, label_y) in
+        [("iceoryx2", [120, 60, 170], 40), ("uds", [230, 140, 30], 54), ("event only", [40, 150, 60], 68)]
+    {
         let line: Vec<[f64; 2]> = pts.iter().filter(|p| p.0 == via).map(|p| to(p.1, p.2)).collect();
         for w in line.windows(2) {
             draw(&mut c, w[0], w[1], colour);

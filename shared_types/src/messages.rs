@@ -76,9 +76,28 @@ impl CameraPose {
     /// A camera-frame point (x right, y down, z forward) in the world frame (z up). The camera
     /// looks horizontally along `yaw`.
     pub fn to_world(&self, p: &Point) -> [f32; 3] {
-        let (s, c) = self.yaw.sin_cos();
+        self.world_frame().to_world(p)
+    }
+
+    /// `to_world` with the yaw's sine and cosine taken once, for a whole cloud.
+    pub fn world_frame(&self) -> WorldFrame {
+        let (sin, cos) = self.yaw.sin_cos();
+        WorldFrame { position: self.position, sin, cos }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct WorldFrame {
+    position: [f32; 3],
+    sin: f32,
+    cos: f32,
+}
+
+impl WorldFrame {
+    pub fn to_world(&self, p: &Point) -> [f32; 3] {
+        let (s, c, o) = (self.sin, self.cos, self.position);
         // Columns: right = (s, -c, 0), down = (0, 0, -1), forward = (c, s, 0).
-        [self.position[0] + s * p.x + c * p.z, self.position[1] - c * p.x + s * p.z, self.position[2] - p.y]
+        [o[0] + s * p.x + c * p.z, o[1] - c * p.x + s * p.z, o[2] - p.y]
     }
 }
 

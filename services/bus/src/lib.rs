@@ -6,12 +6,14 @@
 //! the caller sees it. Opening a bus first removes what dead nodes (a stage killed with SIGKILL)
 //! left behind, so the next start never trips over them.
 
+mod bell;
 mod error;
 mod node;
 mod pubsub;
 mod slice;
 mod wake;
 
+pub use bell::{Bell, BellListener};
 pub use error::BusError;
 pub use node::{Bus, Cleanup};
 pub use pubsub::{Publisher, Received, Subscriber};

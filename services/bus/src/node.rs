@@ -1,7 +1,9 @@
 use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use iceoryx2::node::NodeView;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use iceoryx2::prelude::*;
 use shared_types::services::{check_run_id, event_name, service_name};
 
@@ -51,7 +53,7 @@ impl Bus {
 
     /// True once SIGINT or SIGTERM arrived.
     pub fn termination_requested(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
+        terminated()
     }
 
     /// Names of the nodes of `run_id` whose process died without cleaning up (and that no
@@ -88,3 +90,19 @@ pub(crate) const MAX_PUBLISHERS: usize = 1;
 pub(crate) const MAX_SUBSCRIBERS: usize = 4;
 pub(crate) const BUFFER: usize = 4;
 pub(crate) const MAX_NODES: usize = 8;
+
+static TERMINATED: AtomicBool = AtomicBool::new(false);
+
+/// True once SIGINT or SIGTERM arrived in this process. No system call: `Node::wait(ZERO)`,
+/// used before, is a nanosleep that lasts the timer slack (about 58 us here), and it sat on
+/// every receive's path. Latched, because iceoryx2's check resets the flag it reads.
+pub(crate) fn terminated() -> bool {
+    if TERMINATED.load(Ordering::Relaxed) {
+        return true;
+    }
+    let now = SignalHandler::termination_requested();
+    if now {
+        TERMINATED.store(true, Ordering::Relaxed);
+    }
+    now
+}

@@ -83,7 +83,8 @@ pub struct Subscriber<T: Message> {
     topic: String,
     port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
     wake: Listener<ipc::Service>,
-    node: Rc<Node<ipc::Service>>,
+    /// Ports must not outlive their node.
+    _node: Rc<Node<ipc::Service>>,
     rejected: u64,
 }
 
@@ -98,7 +99,7 @@ impl<T: Message> Subscriber<T> {
             topic: topic.to_owned(),
             port,
             wake: listener(bus, &wake)?,
-            node: bus.node.clone(),
+            _node: bus.node.clone(),
             rejected: 0,
         })
     }
@@ -111,8 +112,8 @@ impl<T: Message> Subscriber<T> {
 
     /// Sleeps until a message arrives or `timeout` passes.
     pub fn recv(&mut self, timeout: Duration) -> Result<Received<T>, BusError> {
-        let Self { topic, port, wake, node, rejected } = self;
-        wait_for(node, wake, topic, timeout, || receive_checked(port, topic, rejected))
+        let Self { topic, port, wake, rejected, .. } = self;
+        wait_for(wake, topic, timeout, || receive_checked(port, topic, rejected))
     }
 
     /// Sleeps until a message arrives; returns it with the outcome of its validation, for a
@@ -121,8 +122,8 @@ impl<T: Message> Subscriber<T> {
         &mut self,
         timeout: Duration,
     ) -> Result<(Received<T>, Option<shared_types::ValidationError>), BusError> {
-        let Self { topic, port, wake, node, rejected } = self;
-        let received = wait_for(node, wake, topic, timeout, || {
+        let Self { topic, port, wake, rejected, .. } = self;
+        let received = wait_for(wake, topic, timeout, || {
             port.receive()
                 .map_err(|e| BusError::transfer(topic, e))
                 .map(|s| s.map(|sample| Received { sample }))

@@ -217,7 +217,8 @@ pub struct SliceSubscriber<H: Header, T: Item> {
     topic: String,
     port: iceoryx2::port::subscriber::Subscriber<ipc::Service, [T], H>,
     wake: Listener<ipc::Service>,
-    node: Rc<Node<ipc::Service>>,
+    /// Ports must not outlive their node.
+    _node: Rc<Node<ipc::Service>>,
     validator: Validator<H, T>,
     rejected: u64,
 }
@@ -233,7 +234,7 @@ impl<H: Header, T: Item> SliceSubscriber<H, T> {
             topic: topic.to_owned(),
             port,
             wake: listener(bus, &wake)?,
-            node: bus.node.clone(),
+            _node: bus.node.clone(),
             validator,
             rejected: 0,
         })
@@ -244,8 +245,8 @@ impl<H: Header, T: Item> SliceSubscriber<H, T> {
     }
 
     pub fn recv(&mut self, timeout: Duration) -> Result<ReceivedSlice<H, T>, BusError> {
-        let Self { topic, port, wake, node, validator, rejected } = self;
-        wait_for(node, wake, topic, timeout, || receive_checked(port, topic, *validator, rejected))
+        let Self { topic, port, wake, validator, rejected, .. } = self;
+        wait_for(wake, topic, timeout, || receive_checked(port, topic, *validator, rejected))
     }
 
     pub fn rejected(&self) -> u64 {

@@ -7,7 +7,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::node::{Bus, MAX_NODES};
+use crate::node::{Bus, MAX_NODES, terminated};
 
 /// How often a sleeping receiver looks at the termination flag (SIGINT may not interrupt the
 /// kernel wait): an idle wake-up ten times a second, never a busy loop.
@@ -43,7 +43,6 @@ pub(crate) fn listener(bus: &Bus, name: &ServiceName) -> Result<Listener<ipc::Se
 
 /// Calls `poll` until it yields, sleeping on `listener` in between, until `timeout` passes.
 pub(crate) fn wait_for<T>(
-    node: &Node<ipc::Service>,
     listener: &Listener<ipc::Service>,
     topic: &str,
     timeout: Duration,
@@ -58,13 +57,13 @@ pub(crate) fn wait_for<T>(
         if waited >= timeout {
             return Err(BusError::Timeout { topic: topic.to_owned(), waited });
         }
-        if node.wait(Duration::ZERO).is_err() {
+        if terminated() {
             return Err(BusError::Terminated);
         }
         let slice = (timeout - waited).min(TERMINATION_CHECK);
         if let Err(e) = listener.timed_wait(|_| {}, slice) {
             // A signal interrupts the wait: SIGTERM/SIGINT end it, anything else retries.
-            if node.wait(Duration::ZERO).is_err() {
+            if terminated() {
                 return Err(BusError::Terminated);
             }
             if !matches!(e, iceoryx2::port::listener::ListenerWaitError::InterruptSignal) {

@@ -33,6 +33,30 @@ impl DetectedBox {
         let [x, y] = self.local(p);
         x.abs() <= self.half[0] && y.abs() <= self.half[1]
     }
+
+    /// `contains` with the yaw's sine and cosine taken once, for testing many points.
+    pub fn tester(&self) -> BoxTester {
+        let (sin, cos) = self.yaw.sin_cos();
+        BoxTester { center: self.center, half: self.half, sin, cos }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct BoxTester {
+    center: [f32; 3],
+    half: [f32; 3],
+    sin: f32,
+    cos: f32,
+}
+
+impl BoxTester {
+    /// The same test as `DetectedBox::contains`.
+    pub fn contains(&self, p: [f32; 3]) -> bool {
+        let (s, c) = (self.sin, self.cos);
+        let (dx, dy) = (p[0] - self.center[0], p[1] - self.center[1]);
+        let (x, y) = (c * dx + s * dy, -s * dx + c * dy);
+        x.abs() <= self.half[0] && y.abs() <= self.half[1] && p[2] <= self.center[2] + self.half[2]
+    }
 }
 
 fn cross(o: [f32; 2], a: [f32; 2], b: [f32; 2]) -> f32 {

@@ -1,25 +1,79 @@
 //! Voxel downsampling and Euclidean clustering on a hash grid: each voxel is compared only with
 //! the voxels of the 27 grid cells around it, so the cost grows with the number of voxels, not
-//! its square.
+//! its square. Both grids are dense arrays over the frame's box (crate::cells): with SipHash
+//! maps, clustering was 1.3-1.9 ms of a 2.6 ms frame when furniture filled the view
+//! (docs/BENCHMARKS.md, session 8).
 
-use std::collections::HashMap;
-
-type Key = (i32, i32, i32);
+use crate::cells::{CellMap, Key};
 
 fn key(p: [f32; 3], size: f32) -> Key {
-    ((p[0] / size).floor() as i32, (p[1] / size).floor() as i32, (p[2] / size).floor() as i32)
+    (floor(p[0] / size), floor(p[1] / size), floor(p[2] / size))
+}
+
+/// `x.floor() as i32` without the libm call that baseline x86-64 (no SSE4.1) makes for
+/// `floor`: a third of the voxel grid's time.
+fn floor(x: f32) -> i32 {
+    let t = x as i32;
+    if x < t as f32 { t.saturating_sub(1) } else { t }
 }
 
 /// Reusable buffers, so a frame allocates nothing once they have grown.
 #[derive(Default)]
 pub struct Clusterer {
-    voxel_of: HashMap<Key, usize>,
+    keys: Vec<Key>,
+    voxel_of: CellMap,
     voxels: Vec<[f32; 3]>,
     counts: Vec<u32>,
-    cells: HashMap<Key, Vec<usize>>,
+    /// Grid cell -> index into `runs`.
+    cells: CellMap,
+    /// Ranges of `order` holding each cell's voxels.
+    runs: Vec<(u32, u32)>,
+    cell_keys: Vec<Key>,
+    order: Vec<(Key, u32)>,
     parent: Vec<usize>,
     labels: Vec<usize>,
 }
+
+/// Cell offsets after (0, 0, 0) in lexicographic order within two cells per axis (each pair of
+/// neighbouring cells is visited once), nearest first: the cells most likely joined are tested
+/// first, and later tests of cells joined through them are skipped.
+const fn norm(d: (i32, i32, i32)) -> i32 {
+    d.0 * d.0 + d.1 * d.1 + d.2 * d.2
+}
+
+const FORWARD: [(i32, i32, i32); 62] = {
+    let mut out = [(0, 0, 0); 62];
+    let mut n = 0;
+    let mut dx = -2;
+    while dx <= 2 {
+        let mut dy = -2;
+        while dy <= 2 {
+            let mut dz = -2;
+            while dz <= 2 {
+                if dx > 0 || (dx == 0 && (dy > 0 || (dy == 0 && dz > 0))) {
+                    out[n] = (dx, dy, dz);
+                    n += 1;
+                }
+                dz += 1;
+            }
+            dy += 1;
+        }
+        dx += 1;
+    }
+    // Insertion sort by squared length (const: no sort_by here); stable, so ties stay in order.
+    let mut i = 1;
+    while i < 62 {
+        let mut j = i;
+        while j > 0 && norm(out[j - 1]) > norm(out[j]) {
+            let t = out[j - 1];
+            out[j - 1] = out[j];
+            out[j] = t;
+            j -= 1;
+        }
+        i += 1;
+    }
+    out
+};
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
     while parent[i] != i {
@@ -32,16 +86,17 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
 impl Clusterer {
     /// Averages the points of each `voxel`-sized cell; returns the voxel centroids.
     pub fn downsample(&mut self, points: &[[f32; 3]], voxel: f32) -> &[[f32; 3]] {
-        self.voxel_of.clear();
         self.voxels.clear();
         self.counts.clear();
-        for &p in points {
-            let k = key(p, voxel);
-            let i = *self.voxel_of.entry(k).or_insert_with(|| {
+        self.keys.clear();
+        self.keys.extend(points.iter().map(|&p| key(p, voxel)));
+        self.voxel_of.reset(&self.keys, 0);
+        for (&p, &k) in points.iter().zip(&self.keys) {
+            let i = self.voxel_of.get_or_insert_with(k, || {
                 self.voxels.push([0.0; 3]);
                 self.counts.push(0);
-                self.voxels.len() - 1
-            });
+                (self.voxels.len() - 1) as u32
+            }) as usize;
             for d in 0..3 {
                 self.voxels[i][d] += p[d];
             }
@@ -55,43 +110,63 @@ impl Clusterer {
         &self.voxels
     }
 
-    /// Clusters of the downsampled voxels: index lists, each with at least `min_size` voxels.
+    /// Clusters of the downsampled voxels (connected components of "within `radius`"): index
+    /// lists in increasing order, each with at least `min_size` voxels, in order of their
+    /// smallest index.
+    ///
+    /// On a grid of cells `radius / sqrt(3)` wide, every two voxels of one cell are within
+    /// `radius`, so a cell is joined without a distance test, and two cells (at most two cells
+    /// apart per axis) are joined at the first close pair found, or not tested at all when they
+    /// are joined already. The components are exactly those of testing every pair.
     pub fn clusters(&mut self, radius: f32, min_size: usize) -> Vec<Vec<usize>> {
         let n = self.voxels.len();
-        for list in self.cells.values_mut() {
-            list.clear();
-        }
-        for (i, &v) in self.voxels.iter().enumerate() {
-            self.cells.entry(key(v, radius)).or_default().push(i);
-        }
+        let cell = (radius / 3f32.sqrt() * 0.999).max(1e-6);
+        self.order.clear();
+        self.order.extend(self.voxels.iter().enumerate().map(|(i, &v)| (key(v, cell), i as u32)));
+        self.order.sort_unstable();
         self.parent.clear();
         self.parent.extend(0..n);
+        self.runs.clear();
+        self.cell_keys.clear();
+        let mut start = 0;
+        for run in self.order.chunk_by(|a, b| a.0 == b.0) {
+            self.runs.push((start, run.len() as u32));
+            self.cell_keys.push(run[0].0);
+            start += run.len() as u32;
+            // Sorted by index within a cell: the first is the smallest, every other joins it.
+            for &(_, j) in &run[1..] {
+                self.parent[j as usize] = run[0].1 as usize;
+            }
+        }
+        self.cells.reset(&self.cell_keys, 2);
+        for (c, &k) in self.cell_keys.iter().enumerate() {
+            self.cells.get_or_insert_with(k, || c as u32);
+        }
         let r2 = radius * radius;
-        for i in 0..n {
-            let v = self.voxels[i];
-            let (x, y, z) = key(v, radius);
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        let Some(list) = self.cells.get(&(x + dx, y + dy, z + dz)) else { continue };
-                        for &j in list {
-                            if j <= i {
-                                continue;
-                            }
-                            let w = self.voxels[j];
-                            let d2 = (v[0] - w[0]).powi(2) + (v[1] - w[1]).powi(2) + (v[2] - w[2]).powi(2);
-                            if d2 <= r2 {
-                                let (a, b) = (find(&mut self.parent, i), find(&mut self.parent, j));
-                                if a != b {
-                                    self.parent[a.max(b)] = a.min(b);
-                                }
-                            }
-                        }
-                    }
+        for a in self.order.chunk_by(|a, b| a.0 == b.0) {
+            let (x, y, z) = a[0].0;
+            for &(dx, dy, dz) in FORWARD.iter() {
+                let Some(c) = self.cells.get((x + dx, y + dy, z + dz)) else { continue };
+                let (at, len) = self.runs[c as usize];
+                let b = &self.order[at as usize..(at + len) as usize];
+                let (ra, rb) = (find(&mut self.parent, a[0].1 as usize), find(&mut self.parent, b[0].1 as usize));
+                if ra == rb {
+                    continue;
+                }
+                let close = a.iter().any(|&(_, i)| {
+                    let v = self.voxels[i as usize];
+                    b.iter().any(|&(_, j)| {
+                        let w = self.voxels[j as usize];
+                        (v[0] - w[0]).powi(2) + (v[1] - w[1]).powi(2) + (v[2] - w[2]).powi(2) <= r2
+                    })
+                });
+                if close {
+                    self.parent[ra.max(rb)] = ra.min(rb);
                 }
             }
         }
-        // Clusters in order of their smallest voxel index: deterministic.
+        // Every root is its component's smallest index (unions keep the smaller), so labels in
+        // index order give clusters in order of their smallest voxel: deterministic.
         self.labels.clear();
         self.labels.resize(n, usize::MAX);
         let mut out: Vec<Vec<usize>> = Vec::new();
@@ -134,6 +209,61 @@ mod tests {
         assert_eq!(clusters.iter().map(Vec::len).sum::<usize>(), voxels - 1);
     }
 
+    /// Connected components of "within radius" by testing every pair.
+    fn brute_force(v: &[[f32; 3]], radius: f32) -> Vec<Vec<usize>> {
+        let mut label: Vec<usize> = (0..v.len()).collect();
+        loop {
+            let mut changed = false;
+            for i in 0..v.len() {
+                for j in 0..v.len() {
+                    let d2 = (0..3).map(|d| (v[i][d] - v[j][d]).powi(2)).sum::<f32>();
+                    if d2 <= radius * radius && label[j] < label[i] {
+                        label[i] = label[j];
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        let mut out: Vec<Vec<usize>> = Vec::new();
+        let mut seen = std::collections::BTreeMap::new();
+        for (i, &l) in label.iter().enumerate() {
+            let k = *seen.entry(l).or_insert_with(|| {
+                out.push(Vec::new());
+                out.len() - 1
+            });
+            out[k].push(i);
+        }
+        out
+    }
+
+    #[test]
+    fn the_cell_grid_finds_the_components_of_testing_every_pair() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for round in 0..20 {
+            // Sparse to dense clouds, so chains, gaps just over the radius and blobs all occur.
+            let n = 50 + round * 20;
+            let side = 0.5 + round as f32 * 0.1;
+            let pts: Vec<[f32; 3]> = (0..n)
+                .map(|_| [rng.random_range(-side..side), rng.random_range(-side..side), rng.random_range(0.0..0.6)])
+                .collect();
+            let mut c = Clusterer::default();
+            c.downsample(&pts, 0.05);
+            let voxels = c.voxels().to_vec();
+            assert_eq!(c.clusters(0.15, 1), brute_force(&voxels, 0.15), "round {round}");
+        }
+    }
+
+    #[test]
+    fn the_fast_floor_is_floor() {
+        for x in [-2.5f32, -1.0, -0.5, -0.0, 0.0, 0.3, 1.0, 7.99, -7.99, 3e9, -3e9, f32::NAN, 1e-30, -1e-30] {
+            assert_eq!(floor(x), x.floor() as i32, "{x}");
+        }
+    }
+
     #[test]
     fn a_chain_of_close_points_is_one_cluster() {
         let pts: Vec<[f32; 3]> = (0..100).map(|i| [i as f32 * 0.1, 0.0, 0.3]).collect();
@@ -143,3 +273,4 @@ mod tests {
         assert_eq!(c.clusters(0.05, 1).len(), 100);
     }
 }
+

@@ -3,9 +3,10 @@
 //! A seeded error model makes the boxes as imperfect as a learned detector's.
 
 pub mod boxfit;
+mod cells;
 pub mod cluster;
 pub mod errors;
 mod stage;
 
 pub use boxfit::DetectedBox;
-pub use stage::{FrameReport, Perception};
+pub use stage::{FrameReport, PHASES, Perception};

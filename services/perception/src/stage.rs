@@ -30,7 +30,13 @@ pub struct FrameReport {
     pub occupied_cells: usize,
     /// Why something was dropped or fell back, one line each.
     pub notes: Vec<String>,
+    /// Where the frame's time went (ns): floor split, voxel downsampling, clustering, boxes and
+    /// the error model, y-hat, rasterization, map memory.
+    pub phase_ns: [u64; 7],
 }
+
+/// Names of `FrameReport::phase_ns`, in order.
+pub const PHASES: [&str; 7] = ["split", "voxels", "cluster", "boxes", "yhat", "raster", "memory"];
 
 pub struct Perception {
     cfg: PerceptionConfig,
@@ -196,6 +202,8 @@ impl Perception {
         } else {
             points
         };
+        let mut clock = PhaseClock::start();
+        let frame = header.camera.world_frame();
         self.obstacle_pts.clear();
         self.floor_pts.clear();
         for p in points {
@@ -203,7 +211,7 @@ impl Perception {
                 r.non_finite += 1;
                 continue;
             }
-            let w = header.camera.to_world(p);
+            let w = frame.to_world(p);
             if w[2] < self.cfg.floor_height as f32 {
                 self.floor_pts.push(w);
             } else {
@@ -214,11 +222,14 @@ impl Perception {
             r.notes.push(format!("{} non-finite points dropped", r.non_finite));
         }
         r.floor = self.floor_pts.len();
+        clock.lap(&mut r.phase_ns[0]);
 
         let voxels = self.clusterer.downsample(&self.obstacle_pts, self.cfg.voxel as f32).len();
         r.voxels = voxels;
+        clock.lap(&mut r.phase_ns[1]);
         let clusters =
             self.clusterer.clusters(self.cfg.cluster_radius as f32, self.cfg.min_cluster_voxels as usize);
+        clock.lap(&mut r.phase_ns[2]);
         for c in &clusters {
             self.members.clear();
             self.members.extend(c.iter().map(|&i| self.clusterer.voxels()[i]));
@@ -235,14 +246,17 @@ impl Perception {
             r.boxes = r.fitted.clone();
         }
 
+        clock.lap(&mut r.phase_ns[3]);
         let surfaces = self.cfg.map == MapSource::Surfaces;
         let floor_in_map: &[[f32; 3]] = if surfaces { &[] } else { &self.floor_pts };
+        let tests: Vec<_> = r.boxes.iter().map(DetectedBox::tester).collect();
         for p in self.obstacle_pts.iter().chain(floor_in_map) {
-            if r.boxes.iter().any(|b| b.contains(*p)) {
+            if tests.iter().any(|b| b.contains(*p)) {
                 self.yhat.push([p[0], p[1]]);
             }
         }
         r.yhat_points = self.yhat.len();
+        clock.lap(&mut r.phase_ns[4]);
         if let Err(e) = self.compute.rasterize(&self.grid, &self.yhat, &mut self.counts) {
             r.notes.push(format!(
                 "rasterize on {} failed ({e}): CPU reference used",
@@ -251,6 +265,7 @@ impl Perception {
             rasterize_cpu(&self.grid, &self.yhat, &mut self.counts);
         }
         occupancy_from_counts(&self.counts, 1, cells);
+        clock.lap(&mut r.phase_ns[5]);
         let seen_free = if surfaces {
             self.floor_xy.clear();
             self.floor_xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
@@ -266,7 +281,23 @@ impl Perception {
         };
         self.memory.merge(header.trace.trial, header.trace.seq, cells, seen_free);
         r.occupied_cells = cells.iter().filter(|&&c| c == 1).count();
+        clock.lap(&mut r.phase_ns[6]);
         r
+    }
+}
+
+struct PhaseClock(std::time::Instant);
+
+impl PhaseClock {
+    fn start() -> Self {
+        Self(std::time::Instant::now())
+    }
+
+    /// Adds the time since the last lap to `into`.
+    fn lap(&mut self, into: &mut u64) {
+        let now = std::time::Instant::now();
+        *into += (now - self.0).as_nanos() as u64;
+        self.0 = now;
     }
 }
 
