@@ -31,6 +31,9 @@ pub enum Bench {
     /// Pipeline: the four-process lockstep run with the learned model, per stage, per hop and
     /// end to end, over several runs.
     Pipeline(crate::bench_pipeline::PipelineArgs),
+    /// Mixture provider: time per map of a model (or em) on the maps of one recorded
+    /// closed-loop trial.
+    Ipc(crate::bench_ipc::IpcArgs),
     /// The receiving end of `bench transport` (started by it).
     #[command(hide = true)]
     TransportPeer(crate::bench_transport::PeerArgs),
@@ -150,6 +153,7 @@ pub fn run(bench: Bench) -> Result<(), Failure> {
         Bench::Transport(a) => crate::bench_transport::transport(a),
         Bench::Pipeline(a) => crate::bench_pipeline::pipeline(a),
         Bench::TransportPeer(a) => crate::bench_transport::peer(a),
+        Bench::Ipc(a) => crate::bench_ipc::ipc(a),
     }
 }
 

@@ -38,6 +38,12 @@ fn stage_benches_report_quantiles() {
         assert!(positive(&q["p50"]) && q["p50"].as_f64() <= q["p99"].as_f64(), "{b}: {d}");
     }
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/gm-ipc-mixed.safetensors");
+    // The provider on recorded maps: 30 of them in a quick run, components served.
+    let d = quick("ipc", &["--model", model]);
+    assert_eq!(d["maps"], 30, "{d}");
+    let q = &d["ms_per_map"];
+    assert!(positive(&q["p50"]) && q["p50"].as_f64() <= q["p99"].as_f64(), "{d}");
+    assert!(positive(&d["mean_components"]), "{d}");
     let d = quick("planner", &["--replay", model]);
     let rows = d["rows"].as_array().unwrap();
     let ks: Vec<u64> = rows.iter().map(|r| r["ellipses"].as_u64().unwrap()).collect();
@@ -71,9 +77,14 @@ fn kernel_and_train_benches_compare_what_they_say() {
 fn transport_and_pipeline_benches_run_their_processes() {
     let d = quick("transport", &[]);
     let rows = d["rows"].as_array().unwrap();
-    // Three payloads over two transports, each with write, hop and read apart.
-    assert_eq!(rows.len(), 6);
+    // Three payloads over iceoryx2, the bare event (the floor) and a socket, each with write,
+    // hop and read apart; the bare event carries no payload, so there is nothing to read.
+    assert_eq!(rows.len(), 9);
     assert!(rows.iter().all(|r| positive(&r["hop_us"][0]) && r["read_us"][0].as_f64().is_some()));
+    let floor: Vec<_> = rows.iter().filter(|r| r["transport"] == "event only").collect();
+    assert_eq!(floor.len(), 3);
+    assert!(floor.iter().all(|r| r["read_us"][0] == 0.0), "{floor:?}");
+    assert_eq!(d["hop_above_event_only_us"].as_array().map(Vec::len), Some(3), "{d}");
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/gm-ipc-mixed.safetensors");
     let d = quick("pipeline", &["--model", model]);
     assert!(positive(&d["ms"]["end_to_end"]["p50"]), "{d}");

@@ -103,6 +103,20 @@ impl GmIpc {
         }
     }
 
+    /// The mixture of one map of 0/1 `cells` (G x G, row-major) and its state features. The
+    /// slot head reads the cells directly; the attention head gets them as a map tensor.
+    pub fn infer(&self, cells: &[u8], g: usize, state: &[f32; STATE_FEATURES], device: &Device) -> MixtureTensors {
+        match self {
+            GmIpc::Slots(n) => n.infer(cells, g, state, device),
+            GmIpc::Attention(n) => {
+                let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();
+                let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), device);
+                let states = Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), device);
+                n.forward(maps, states)
+            }
+        }
+    }
+
     /// maps [B, 1, G, G] (0/1), states [B, STATE_FEATURES] -> the mixture.
     pub fn forward(&self, maps: Tensor<4>, states: Tensor<2>) -> MixtureTensors {
         match self {

@@ -11,7 +11,7 @@ use shared_types::limits::K_MAX;
 use shared_types::{Component, Mixture, OccupancyHeader, Point2, Stamp, TruthHeader};
 
 use crate::em::{Gaussian, cover, fit};
-use crate::model::{GmIpc, STATE_FEATURES, state_features};
+use crate::model::{GmIpc, state_features};
 
 /// A loaded network, run on the CPU (burn-flex) one map at a time.
 struct Learned {
@@ -21,7 +21,6 @@ struct Learned {
     cov_scale: f64,
     /// Components below this weight are not served (ModelInfo::serve_threshold).
     least: f64,
-    input: Vec<f32>,
 }
 
 impl Learned {
@@ -35,32 +34,32 @@ impl Learned {
             grid,
             cov_scale: info.cov_scale,
             least: info.serve_threshold(min_weight),
-            input: vec![0.0; grid * grid],
         })
     }
 
     fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
-        use burn::prelude::*;
         // Nothing perceived: no obstacle to bound (the network was trained on steps with one).
         if cells.len() != self.grid * self.grid || !cells.contains(&1) {
             return Vec::new();
         }
-        let mut input = self.input.clone();
-        for (d, &c) in input.iter_mut().zip(cells) {
-            *d = c as f32;
-        }
         let s = state_features(&crate::dataset::state_vector(&header.robot));
-        let maps = Tensor::<4>::from_data(TensorData::new(input, [1, 1, self.grid, self.grid]), &self.device);
-        let states = Tensor::<2>::from_data(TensorData::new(s.to_vec(), [1, STATE_FEATURES]), &self.device);
-        let m = self.model.forward(maps, states);
-        let get = |t: Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
-        let (means, covs) = (get(m.means), get(m.covs));
-        let weights = m.weights.into_data().try_into_vec_as::<f64>().unwrap_or_default();
-        (0..weights.len())
-            .map(|i| Gaussian {
-                mean: [means[2 * i], means[2 * i + 1]],
-                cov: [covs[3 * i], covs[3 * i + 1], covs[3 * i + 2]].map(|v| v * self.cov_scale),
-                weight: weights[i],
+        let m = self.model.infer(cells, self.grid, &s, &self.device);
+        let values = |t: burn::prelude::Tensor<3>| t.into_data().try_into_vec_as::<f64>().ok();
+        let (Some(means), Some(covs), Ok(weights)) =
+            (values(m.means), values(m.covs), m.weights.into_data().try_into_vec_as::<f64>())
+        else {
+            return Vec::new();
+        };
+        if means.len() != 2 * weights.len() || covs.len() != 3 * weights.len() {
+            return Vec::new();
+        }
+        weights
+            .iter()
+            .zip(means.chunks_exact(2).zip(covs.chunks_exact(3)))
+            .map(|(&weight, (mean, cov))| Gaussian {
+                mean: [mean[0], mean[1]],
+                cov: [cov[0], cov[1], cov[2]].map(|v| v * self.cov_scale),
+                weight,
                 support: 0,
             })
             .filter(|g| g.mean.iter().chain(&g.cov).all(|v| v.is_finite()) && g.weight.is_finite())

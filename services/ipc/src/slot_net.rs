@@ -85,11 +85,36 @@ impl SlotNet {
     /// The slots of every map of a batch (maps [B, 1, G, G], state features [B, 8]).
     pub fn inputs(&self, maps: &Tensor<4>, states: &Tensor<2>) -> SlotInputs {
         let [b, _, g, _] = maps.dims();
-        let device = maps.device();
         let cells: Vec<f32> =
             maps.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
         let st: Vec<f32> =
             states.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+        let map_of = |n: usize, out: &mut [u8]| {
+            for (d, &v) in out.iter_mut().zip(cells.get(n * g * g..(n + 1) * g * g).unwrap_or(&[])) {
+                *d = u8::from(v > 0.5);
+            }
+        };
+        self.inputs_with(b, g, &maps.device(), map_of, &st)
+    }
+
+    /// The mixture of one map given as 0/1 cells (G x G, row-major) and its state features,
+    /// without a map tensor: the provider's path, which never reads the map back from burn.
+    pub fn infer(&self, cells: &[u8], g: usize, state: &[f32; STATE_FEATURES], device: &Device) -> MixtureTensors {
+        let inp = self.inputs_with(1, g, device, |_, out| out.copy_from_slice(cells), state);
+        self.forward_inputs(inp).0
+    }
+
+    /// `inputs` with `map_of(n, out)` writing map n's 0/1 cells into `out` (G x G) and the
+    /// state features of all B maps in `st` ([B x 8], missing rows read as zeros).
+    fn inputs_with(
+        &self,
+        b: usize,
+        g: usize,
+        device: &Device,
+        mut map_of: impl FnMut(usize, &mut [u8]),
+        st: &[f32],
+    ) -> SlotInputs {
+        let device = device.clone();
         let (s, k) = (self.slots, self.components());
         let mut feats = vec![0f32; b * s * (SLOT_FEATURES + STATE_FEATURES)];
         let mut mask = vec![0f32; b * s];
@@ -102,9 +127,8 @@ impl SlotNet {
         for n in 0..b {
             let state =
                 st.get(n * STATE_FEATURES..(n + 1) * STATE_FEATURES).unwrap_or(&[0.0; STATE_FEATURES]);
-            for (d, &v) in map.iter_mut().zip(cells.get(n * g * g..(n + 1) * g * g).unwrap_or(&[])) {
-                *d = u8::from(v > 0.5);
-            }
+            map.fill(0);
+            map_of(n, &mut map);
             let pose = pose_of(state);
             let found = extract(&map, g, &pose, s);
             for c in 0..k {
@@ -140,7 +164,10 @@ impl SlotNet {
 
     /// The mixture of a batch and the slots it was built on.
     pub fn forward(&self, maps: Tensor<4>, states: Tensor<2>) -> (MixtureTensors, SlotInputs) {
-        let inp = self.inputs(&maps, &states);
+        self.forward_inputs(self.inputs(&maps, &states))
+    }
+
+    fn forward_inputs(&self, inp: SlotInputs) -> (MixtureTensors, SlotInputs) {
         let [b, s, _] = inp.features.dims();
         let k = self.components();
         let h = self.relu.forward(self.input.forward(inp.features.clone())) * inp.mask.clone();
@@ -227,5 +254,26 @@ mod tests {
         }
         // The same through the GmIpc enum.
         assert_eq!(GmIpc::new(&arch(), &device).components(), 4);
+    }
+
+    #[test]
+    fn inference_from_cells_equals_the_batch_path() {
+        let device = Device::flex();
+        let g = 64;
+        let mut cells = vec![0u8; g * g];
+        for (i, j) in (20..30).flat_map(|i| (40..43).map(move |j| (i, j))).chain((44..47).map(|i| (i, 10))) {
+            cells[j * g + i] = 1;
+        }
+        let state = state_features(&[0.5, -3.0, 0.1, 0.2, 0.0, 4.0, 1.2]);
+        for model in [GmIpc::new(&arch(), &device), GmIpc::new(&Architecture { head: Head::Attention, ..arch() }, &device)] {
+            let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();
+            let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), &device);
+            let states = Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), &device);
+            let batch = model.forward(maps, states);
+            let one = model.infer(&cells, g, &state, &device);
+            assert_eq!(values(one.means), values(batch.means));
+            assert_eq!(values(one.covs), values(batch.covs));
+            assert_eq!(values(one.weights), values(batch.weights));
+        }
     }
 }

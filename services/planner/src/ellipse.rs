@@ -57,6 +57,17 @@ impl Ellipse {
         (x / self.a).powi(2) + (y / self.b).powi(2) - 1.0
     }
 
+    /// `h` with the orientation's sine and cosine taken once, for testing many points (the
+    /// guide's cells): the same arithmetic, so the same values.
+    pub fn tester(&self) -> impl Fn([f64; 2]) -> f64 + '_ {
+        let (s, c) = self.theta.sin_cos();
+        move |p| {
+            let (dx, dy) = (p[0] - self.center[0], p[1] - self.center[1]);
+            let (x, y) = (c * dx + s * dy, -s * dx + c * dy);
+            (x / self.a).powi(2) + (y / self.b).powi(2) - 1.0
+        }
+    }
+
     pub fn grad(&self, p: [f64; 2]) -> [f64; 2] {
         let [x, y] = self.local(p);
         let (s, c) = self.theta.sin_cos();

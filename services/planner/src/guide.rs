@@ -84,10 +84,11 @@ impl Guide {
                 self.cell_of([e.center[0] + e.a, e.center[1] + e.a]),
             );
             let (i0, j0, i1, j1) = (lo % self.cells, lo / self.cells, hi % self.cells, hi / self.cells);
+            let h = e.tester();
             for j in j0..=j1 {
                 for i in i0..=i1 {
                     let c = j * self.cells + i;
-                    if !self.blocked[c] && e.h(self.centre(c)) < 0.0 {
+                    if !self.blocked[c] && h(self.centre(c)) < 0.0 {
                         self.blocked[c] = true;
                     }
                 }
