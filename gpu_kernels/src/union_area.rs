@@ -126,9 +126,6 @@ impl AreaEstimate {
     pub fn footprint_se(&self) -> f64 {
         self.se(1)
     }
-    pub fn both(&self) -> f64 {
-        self.area(2)
-    }
     /// |union and footprint| / |union| (0 for an empty union).
     pub fn precision(&self) -> f64 {
         if self.counts[0] == 0 { 0.0 } else { self.counts[2] as f64 / self.counts[0] as f64 }
@@ -215,12 +212,21 @@ pub fn union_area_cpu(q: &AreaQuery<'_>, threads: usize) -> Result<AreaEstimate,
                 s.spawn(move || count_range(q, range))
             })
             .collect();
-        parts.into_iter().fold([0u32; 3], |acc, h| {
-            let n = h.join().unwrap_or([0; 3]);
-            [acc[0] + n[0], acc[1] + n[1], acc[2] + n[2]]
-        })
-    });
+        sum_counts(parts.into_iter().map(|h| h.join()))
+    })?;
     Ok(estimate(q, counts))
+}
+
+/// The workers' counts added up; a worker that panicked is an error, never a part left out
+/// (which would undercount the area without a word).
+fn sum_counts(parts: impl Iterator<Item = std::thread::Result<[u32; 3]>>) -> Result<[u32; 3], ComputeError> {
+    let mut sum = [0u32; 3];
+    for (i, part) in parts.enumerate() {
+        let n =
+            part.map_err(|_| ComputeError(format!("union area: CPU worker {i} panicked; no estimate")))?;
+        sum = [sum[0] + n[0], sum[1] + n[1], sum[2] + n[2]];
+    }
+    Ok(sum)
 }
 
 #[repr(C)]
@@ -364,6 +370,15 @@ impl Compute {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_worker_that_panicked_is_an_error_not_an_undercount() {
+        let ok = || Ok::<_, Box<dyn std::any::Any + Send>>([3u32, 2, 1]);
+        assert_eq!(sum_counts([ok(), ok()].into_iter()).unwrap(), [6, 4, 2]);
+        let died = std::thread::spawn(|| -> [u32; 3] { panic!("worker") }).join();
+        let e = sum_counts([ok(), died, ok()].into_iter()).unwrap_err();
+        assert!(e.0.contains("worker 1 panicked"), "{e}");
+    }
 
     fn circle(r: f32) -> AreaEllipse {
         // tau = 1 with Sigma = r^2 I: the disk of radius r.

@@ -388,7 +388,8 @@ fn synthetic_split(n: usize, grid: usize) -> gmipc_ipc::dataset::Split {
     use rand::Rng;
     let mut rng = rng_for(5, 11, 0);
     let mut s = gmipc_ipc::dataset::Split::new(grid, grid);
-    let cs = 10.0 / grid as f32;
+    let half = shared_types::ARENA_HALF as f32;
+    let cs = 2.0 * half / grid as f32;
     for _ in 0..n {
         let (cx, cy, hx, hy) = (
             rng.random_range(-3.0..3.0f32),
@@ -401,7 +402,7 @@ fn synthetic_split(n: usize, grid: usize) -> gmipc_ipc::dataset::Split {
         let mut truth = Vec::new();
         for j in 0..grid {
             for i in 0..grid {
-                let (x, y) = (-5.0 + (i as f32 + 0.5) * cs, -5.0 + (j as f32 + 0.5) * cs);
+                let (x, y) = (-half + (i as f32 + 0.5) * cs, -half + (j as f32 + 0.5) * cs);
                 if (x - cx).abs() < hx && (y - cy).abs() < hy {
                     map[j * grid + i] = u8::from(rng.random_bool(0.7));
                     truth.push([x, y]);

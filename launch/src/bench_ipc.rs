@@ -52,9 +52,15 @@ pub fn ipc(a: IpcArgs) -> Result<(), Failure> {
     let compute = Compute::new(ComputePolicy::Cpu).map_err(|e| Failure::runtime(e.to_string()))?;
     let mut maps: Vec<(OccupancyHeader, Vec<u8>)> = Vec::new();
     let scene = Scene::generate(a.scenario, a.seed);
-    run_trial_with(scene, &config, &mut provider, compute, a.seed, |_, u| u, |_, s| {
-        maps.push((*s.map, s.cells.to_vec()))
-    });
+    run_trial_with(
+        scene,
+        &config,
+        &mut provider,
+        compute,
+        a.seed,
+        |_, u| u,
+        |_, s| maps.push((*s.map, s.cells.to_vec())),
+    );
     let (runs, take) = if a.quick { (1, 30) } else { (a.runs, maps.len()) };
     let maps = &maps[..take.min(maps.len())];
     if maps.is_empty() {
@@ -78,7 +84,9 @@ pub fn ipc(a: IpcArgs) -> Result<(), Failure> {
         a.scenario,
         a.seed
     );
-    println!("  ms per map: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}; components served, mean {mean_served:.2}");
+    println!(
+        "  ms per map: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}; components served, mean {mean_served:.2}"
+    );
     let doc = json!({ "bench": "ipc", "quick": a.quick, "model": a.model, "scenario": a.scenario.to_string(),
         "seed": a.seed, "maps": maps.len(), "runs": runs, "mean_components": mean_served,
         "ms_per_map": { "p50": p50, "p90": p90, "p99": p99, "max": max } });

@@ -70,7 +70,7 @@ pub fn kernels(mut args: KernelArgs) -> Result<(), Failure> {
     ];
     let estimate = compute.union_area(&q).map_err(|e| Failure::runtime(e.to_string()))?;
 
-    let grid = GridSpec::square(128, 5.0);
+    let grid = GridSpec::square(128, shared_types::ARENA_HALF as f32);
     let points: Vec<[f32; 2]> = (0..19_200u32)
         .map(|i| {
             let p = gpu_kernels::union_area::sample([-6.0, -6.0], [12.0, 12.0], 9, i);

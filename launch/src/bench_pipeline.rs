@@ -29,13 +29,6 @@ pub struct PipelineArgs {
     out: PathBuf,
 }
 
-/// Copies of payload bytes per control step beyond each producer's own write, by design (see
-/// each stage's binary): the sim ray-casts straight into the loaned cloud slice
-/// (SlicePublisher::send_in_place); perception rasterizes straight into the loaned map; the ipc
-/// and planner stages write their fixed-size messages in place; every receiver reads in place.
-const COPIES: [(&str, u32); 4] =
-    [("point cloud (sim)", 0), ("occupancy (perception)", 0), ("mixture (ipc)", 0), ("command (planner)", 0)];
-
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
@@ -100,12 +93,7 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
             key.replace("end_to_end", "end to end").replace("perception", "perc").replace("planner", "plan");
         groups.push((short.replace("_to_", ">"), vec![Some(q[0]), Some(q[2])]));
     }
-    println!("payload copies per step beyond the producer's write:");
-    for (what, n) in COPIES {
-        println!("  {what:<26} {n}");
-    }
     let doc = json!({ "bench": "pipeline", "quick": a.quick, "realtime": a.realtime, "model": a.model, "runs": runs, "ms": table,
-        "copies_per_step": COPIES.iter().map(|(w, n)| json!({ "payload": w, "copies": n })).collect::<Vec<_>>(),
         "adapter": summaries[0]["compute_adapter"] });
     let chart = grouped_bars("PIPELINE MS PER STEP: STAGES, HOPS", &["p50", "p99"], &groups, Scale::Shared);
     crate::bench::write_outputs(&a.out, "pipeline", &doc, &chart)

@@ -337,8 +337,10 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
     let flat = get(big, "iceoryx2", "hop_us") / get(small, "iceoryx2", "hop_us");
     let speedup = get(big, "uds", "hop_plus_read_us") / get(big, "iceoryx2", "hop_plus_read_us");
     println!("iceoryx2 hop at 4 MiB / at 1 KiB: {flat:.2}x (target <= 1.5x)");
-    let over_floor: Vec<f64> =
-        SIZES.iter().map(|&w| get(w * 8, "iceoryx2", "hop_us") - get(w * 8, "event only", "hop_us")).collect();
+    let over_floor: Vec<f64> = SIZES
+        .iter()
+        .map(|&w| get(w * 8, "iceoryx2", "hop_us") - get(w * 8, "event only", "hop_us"))
+        .collect();
     println!(
         "iceoryx2 hop above the bare event's, p50 us: {:.1} at 1 KiB, {:.1} at 300 KiB, {:.1} at 4 MiB",
         over_floor[0], over_floor[1], over_floor[2]

@@ -121,6 +121,10 @@ pub struct TrainArgs {
     /// Serve the network's covariances as trained (scale 1).
     #[arg(long)]
     no_calibration: bool,
+    /// The config the model will be served with: its `ipc.min_weight` decides which components
+    /// the calibration counts, as serving does (default: the built-in config).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Weights file to write (.safetensors); its .json sidecar and .train.csv log go beside it.
     #[arg(long, value_name = "MODEL.safetensors")]
     out: PathBuf,
@@ -227,6 +231,8 @@ fn load_split(dir: &Path, name: &str) -> Result<Split, Failure> {
 }
 
 pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
+    // Read first: a bad config fails before any training.
+    let serving = load_config(&args.config)?;
     if args.components == 0 || args.components > shared_types::limits::K_MAX {
         return Err(Failure::input(format!(
             "--components {} must be 1..={}",
@@ -409,8 +415,8 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     let info = if args.no_calibration {
         info
     } else {
-        let tau = gmipc_planner::chi2_2(opts.rho);
-        let min_weight = info.serve_threshold(shared_types::config::IpcConfig::default().min_weight);
+        let tau = shared_types::chi2_2(opts.rho);
+        let min_weight = info.serve_threshold(serving.ipc.min_weight);
         let need = needed_scales(&model, &calib_split, tau, min_weight, &device);
         let c = calibrate(&need, args.calibration_quantile, args.calibration_epsilon).map_err(|e| {
             Failure::runtime(format!(
@@ -427,7 +433,12 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             100.0 * c.valid_before,
             100.0 * c.valid_after
         );
-        ModelInfo { cov_scale: c.scale, calibration: serde_json::to_value(&c).ok(), ..info }
+        // What the scale counted, so a sidecar says which components it was calibrated for.
+        let mut calibration = serde_json::to_value(&c).ok();
+        if let Some(serde_json::Value::Object(m)) = calibration.as_mut() {
+            m.insert("min_weight".into(), min_weight.into());
+        }
+        ModelInfo { cov_scale: c.scale, calibration, ..info }
     };
     persist::save(&model, &info, &args.out).map_err(Failure::runtime)?;
     let log_path = args.out.with_extension("train.csv");

@@ -7,7 +7,7 @@ use gmipc_eval::plots::scene_plot;
 use gmipc_eval::write::write_json;
 use gmipc_sim::{Scenario, Scene, Simulator};
 use serde_json::json;
-use shared_types::Config;
+use shared_types::{ARENA_HALF, Config};
 
 use crate::Failure;
 
@@ -84,7 +84,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         "seed": scene.seed,
         "start": scene.start,
         "goal": scene.goal,
-        "arena": [[-5.0, -5.0], [5.0, 5.0]],
+        "arena": [[-ARENA_HALF, -ARENA_HALF], [ARENA_HALF, ARENA_HALF]],
         "obstacles": obstacles,
         "camera_frame_at_start": {
             "pose": { "position": frame.pose.position, "yaw": frame.pose.yaw },

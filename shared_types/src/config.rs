@@ -122,13 +122,14 @@ impl CameraConfig {
 pub struct GridConfig {
     /// Cells per side of the square occupancy grid.
     pub cells: u32,
-    /// The grid covers [-half_extent, half_extent]^2 in the world frame (m).
+    /// The grid covers [-half_extent, half_extent]^2 in the world frame (m): the arena, the
+    /// only value accepted (crate::ARENA_HALF); the key stays so configs say what they assume.
     pub half_extent: f64,
 }
 
 impl Default for GridConfig {
     fn default() -> Self {
-        Self { cells: crate::limits::DEFAULT_GRID_CELLS, half_extent: 5.0 }
+        Self { cells: crate::limits::DEFAULT_GRID_CELLS, half_extent: crate::ARENA_HALF }
     }
 }
 
@@ -515,7 +516,17 @@ impl Config {
 
         let g = &self.grid;
         in_range_u("grid.cells", g.cells as u64, MIN_GRID_CELLS as u64, MAX_GRID_CELLS as u64)?;
-        in_range("grid.half_extent", g.half_extent, 0.1, 1000.0)?;
+        // The scenes, the planner's bounds and the trained networks all assume the arena.
+        if g.half_extent != crate::ARENA_HALF {
+            return Err(bad_key(
+                "grid.half_extent",
+                format!(
+                    "= {} but the grid must cover the arena, [-{a}, {a}]^2 m (shared_types::ARENA_HALF): set it to {a} or leave it out",
+                    g.half_extent,
+                    a = crate::ARENA_HALF
+                ),
+            ));
+        }
 
         if !(self.ipc.rho.is_finite() && self.ipc.rho > 0.0 && self.ipc.rho < 1.0) {
             return Err(bad_key("ipc.rho", format!("= {} must be strictly between 0 and 1", self.ipc.rho)));
@@ -615,6 +626,18 @@ mod tests {
         assert_eq!(e.key.as_deref(), Some("ipc.rho"));
         let e = Config::parse("[robot]\nmax_speed = nan\n").unwrap_err();
         assert_eq!(e.key.as_deref(), Some("robot.max_speed"));
+    }
+
+    #[test]
+    fn a_grid_that_does_not_cover_the_arena_is_refused() {
+        // The planner's bounds, the scenes and the networks assume the arena: a grid of another
+        // size would have been accepted and silently shifted every map.
+        for half in ["4.0", "6.0"] {
+            let e = Config::parse(&format!("[grid]\nhalf_extent = {half}\n")).unwrap_err();
+            assert_eq!(e.key.as_deref(), Some("grid.half_extent"), "{e}");
+            assert!(e.to_string().contains("arena"), "{e}");
+        }
+        assert!(Config::parse("[grid]\nhalf_extent = 5.0\n").is_ok());
     }
 
     #[test]

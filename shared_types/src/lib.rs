@@ -6,6 +6,8 @@
 
 pub mod bench;
 pub mod config;
+pub mod files;
+pub mod geometry;
 pub mod limits;
 pub mod messages;
 pub mod services;
@@ -13,6 +15,7 @@ pub mod trace;
 pub mod validate;
 
 pub use config::{Config, ConfigError};
+pub use geometry::{ARENA_HALF, chi2_2};
 pub use messages::*;
 pub use trace::{Stamp, Trace, monotonic_ns};
 pub use validate::{Validate, ValidationError};

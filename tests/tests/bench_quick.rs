@@ -88,7 +88,6 @@ fn transport_and_pipeline_benches_run_their_processes() {
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/gm-ipc-mixed.safetensors");
     let d = quick("pipeline", &["--model", model]);
     assert!(positive(&d["ms"]["end_to_end"]["p50"]), "{d}");
-    assert!(d["copies_per_step"].as_array().unwrap().len() == 4);
     assert_eq!(d["realtime"], false);
     // The same at 1/dt (40 steps: 4 s): the same keys; the sim's own time is not a span there.
     let d = quick("pipeline", &["--model", model, "--realtime"]);

@@ -116,10 +116,14 @@ fn a_stage_swapped_through_the_pipeline_config_runs() {
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"].as_u64().unwrap(), 40, "{summary}");
     assert_eq!(summary["missed_commands"].as_u64().unwrap(), 0);
-    assert!(
-        std::fs::read_to_string(out.join("logs/perception.log")).unwrap().is_empty(),
-        "the swapped stage ran quietly"
-    );
+    // Only the replacement writes this line: the stock stage logs nothing here.
+    let log = std::fs::read_to_string(out.join("logs/perception.log")).unwrap();
+    let served: u64 = log
+        .strip_prefix("[alt-perception] served ")
+        .and_then(|r| r.trim().strip_suffix(" maps"))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("the replacement's marker is missing: {log:?}"));
+    assert!(served >= 40, "the replacement served every step's map: {log:?}");
 }
 
 #[test]
@@ -225,10 +229,6 @@ fn the_launcher_names_a_dead_stage_and_shows_its_stderr() {
     std::fs::create_dir_all(&out).unwrap();
     let script = out.join("broken-planner.sh");
     std::fs::write(&script, "#!/bin/sh\necho 'cannot open the solver: boom' >&2\nexit 3\n").unwrap();
-    std::os::unix::fs::PermissionsExt::set_mode(
-        &mut std::fs::metadata(&script).unwrap().permissions(),
-        0o755,
-    );
     std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     let stage = format!("planner={}", script.display());
     let o =

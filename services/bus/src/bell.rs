@@ -43,14 +43,9 @@ impl BellListener {
 
     /// Sleeps until the bell rings (consuming every ring pending) or `timeout` passes.
     pub fn wait(&self, timeout: Duration) -> Result<(), BusError> {
-        let rung = self
-            .port
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| if terminated() { BusError::Terminated } else { BusError::transfer(&self.topic, e) })?;
-        if rung > 0 {
-            Ok(())
-        } else {
-            Err(BusError::Timeout { topic: self.topic.clone(), waited: timeout })
-        }
+        let rung = self.port.timed_wait(|_| {}, timeout).map_err(|e| {
+            if terminated() { BusError::Terminated } else { BusError::transfer(&self.topic, e) }
+        })?;
+        if rung > 0 { Ok(()) } else { Err(BusError::Timeout { topic: self.topic.clone(), waited: timeout }) }
     }
 }

@@ -3,8 +3,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use iceoryx2::node::NodeView;
-use iceoryx2_bb_posix::signal::SignalHandler;
 use iceoryx2::prelude::*;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use shared_types::services::{check_run_id, event_name, service_name};
 
 use crate::error::BusError;
@@ -40,10 +40,6 @@ impl Bus {
         let state = node.blocking_cleanup_dead_nodes(Duration::from_millis(500));
         let cleanup = Cleanup { removed: state.cleanups, failed: state.failed_cleanups };
         Ok(Self { node: Rc::new(node), run_id: run_id.to_owned(), cleanup })
-    }
-
-    pub fn run_id(&self) -> &str {
-        &self.run_id
     }
 
     /// What the start cleaned up.

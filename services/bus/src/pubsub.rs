@@ -85,7 +85,6 @@ pub struct Subscriber<T: Message> {
     wake: Listener<ipc::Service>,
     /// Ports must not outlive their node.
     _node: Rc<Node<ipc::Service>>,
-    rejected: u64,
 }
 
 impl<T: Message> Subscriber<T> {
@@ -95,25 +94,19 @@ impl<T: Message> Subscriber<T> {
             .subscriber_builder()
             .create()
             .map_err(|e| BusError::setup(format!("subscriber on {data}"), e))?;
-        Ok(Self {
-            topic: topic.to_owned(),
-            port,
-            wake: listener(bus, &wake)?,
-            _node: bus.node.clone(),
-            rejected: 0,
-        })
+        Ok(Self { topic: topic.to_owned(), port, wake: listener(bus, &wake)?, _node: bus.node.clone() })
     }
 
     /// The next message, if one is waiting. A message that fails validation is dropped and
     /// reported as [`BusError::Rejected`].
     pub fn try_recv(&mut self) -> Result<Option<Received<T>>, BusError> {
-        receive_checked(&self.port, &self.topic, &mut self.rejected)
+        receive_checked(&self.port, &self.topic)
     }
 
     /// Sleeps until a message arrives or `timeout` passes.
     pub fn recv(&mut self, timeout: Duration) -> Result<Received<T>, BusError> {
-        let Self { topic, port, wake, rejected, .. } = self;
-        wait_for(wake, topic, timeout, || receive_checked(port, topic, rejected))
+        let Self { topic, port, wake, .. } = self;
+        wait_for(wake, topic, timeout, || receive_checked(port, topic))
     }
 
     /// Sleeps until a message arrives; returns it with the outcome of its validation, for a
@@ -122,35 +115,25 @@ impl<T: Message> Subscriber<T> {
         &mut self,
         timeout: Duration,
     ) -> Result<(Received<T>, Option<shared_types::ValidationError>), BusError> {
-        let Self { topic, port, wake, rejected, .. } = self;
+        let Self { topic, port, wake, .. } = self;
         let received = wait_for(wake, topic, timeout, || {
             port.receive()
                 .map_err(|e| BusError::transfer(topic, e))
                 .map(|s| s.map(|sample| Received { sample }))
         })?;
         let verdict = received.validate().err();
-        if verdict.is_some() {
-            *rejected += 1;
-        }
         Ok((received, verdict))
-    }
-
-    /// Messages dropped by validation so far.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
     }
 }
 
 fn receive_checked<T: Message>(
     port: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
     topic: &str,
-    rejected: &mut u64,
 ) -> Result<Option<Received<T>>, BusError> {
     let Some(sample) = port.receive().map_err(|e| BusError::transfer(topic, e))? else {
         return Ok(None);
     };
     if let Err(error) = sample.payload().validate() {
-        *rejected += 1;
         return Err(BusError::Rejected { topic: topic.to_owned(), error });
     }
     Ok(Some(Received { sample }))

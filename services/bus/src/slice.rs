@@ -220,7 +220,6 @@ pub struct SliceSubscriber<H: Header, T: Item> {
     /// Ports must not outlive their node.
     _node: Rc<Node<ipc::Service>>,
     validator: Validator<H, T>,
-    rejected: u64,
 }
 
 impl<H: Header, T: Item> SliceSubscriber<H, T> {
@@ -236,21 +235,16 @@ impl<H: Header, T: Item> SliceSubscriber<H, T> {
             wake: listener(bus, &wake)?,
             _node: bus.node.clone(),
             validator,
-            rejected: 0,
         })
     }
 
     pub fn try_recv(&mut self) -> Result<Option<ReceivedSlice<H, T>>, BusError> {
-        receive_checked(&self.port, &self.topic, self.validator, &mut self.rejected)
+        receive_checked(&self.port, &self.topic, self.validator)
     }
 
     pub fn recv(&mut self, timeout: Duration) -> Result<ReceivedSlice<H, T>, BusError> {
-        let Self { topic, port, wake, validator, rejected, .. } = self;
-        wait_for(wake, topic, timeout, || receive_checked(port, topic, *validator, rejected))
-    }
-
-    pub fn rejected(&self) -> u64 {
-        self.rejected
+        let Self { topic, port, wake, validator, .. } = self;
+        wait_for(wake, topic, timeout, || receive_checked(port, topic, *validator))
     }
 }
 
@@ -258,13 +252,11 @@ fn receive_checked<H: Header, T: Item>(
     port: &iceoryx2::port::subscriber::Subscriber<ipc::Service, [T], H>,
     topic: &str,
     validator: Validator<H, T>,
-    rejected: &mut u64,
 ) -> Result<Option<ReceivedSlice<H, T>>, BusError> {
     let Some(sample) = port.receive().map_err(|e| BusError::transfer(topic, e))? else {
         return Ok(None);
     };
     if let Err(error) = validator(sample.user_header(), sample.payload()) {
-        *rejected += 1;
         return Err(BusError::Rejected { topic: topic.to_owned(), error });
     }
     Ok(Some(ReceivedSlice { sample }))

@@ -47,7 +47,7 @@ fn axes(c: &Component) -> (f64, f64, f64) {
 
 fn main() {
     let mut dump = dump::Dump::from_args("need_dump");
-    let tau = gmipc_planner::chi2_2(dump.config.ipc.rho);
+    let tau = shared_types::chi2_2(dump.config.ipc.rho);
     dump.header(HEADER);
     dump.run(|t, sim, s, emit| {
             if s.truth_points.is_empty() || !s.cells.contains(&1) {

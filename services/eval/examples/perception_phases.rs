@@ -43,7 +43,10 @@ fn main() {
     let mut planner = Planner::new(&config);
     let mut cells = vec![0u8; perception.grid().len()];
     let mut header = OccupancyHeader::default();
-    println!("step,points,voxels,boxes,yhat,occupied,total_us,{}", PHASES.map(|p| format!("{p}_us")).join(","));
+    println!(
+        "step,points,voxels,boxes,yhat,occupied,total_us,{}",
+        PHASES.map(|p| format!("{p}_us")).join(",")
+    );
     while sim.status() == TrialStatus::Running {
         sim.observe();
         let mut cloud = sim.cloud_header();

@@ -3,11 +3,11 @@
 //! compactness = inclusion / union area, and Table IV's solved confidence: the rho at which the
 //! union has a given area. Areas come from the Monte Carlo kernel of `gpu_kernels`.
 
-use gmipc_planner::chi2_2;
 use gmipc_sim::geometry::Rect2;
 use gpu_kernels::Compute;
 use gpu_kernels::union_area::{AreaEllipse, AreaEstimate, AreaQuery, AreaRect};
 use shared_types::Component;
+use shared_types::{ARENA_HALF, chi2_2};
 
 /// Samples per area: with the union covering p of the box the relative standard error is
 /// sqrt((1 - p) / (p N)), under 1 % for p >= 0.0025 at this N (the estimates carry their own).
@@ -69,7 +69,8 @@ pub fn step_areas(
 }
 
 /// The arena the robot moves in: the union is clipped to it (no set can use what lies outside).
-pub const ARENA: ([f32; 2], [f32; 2]) = ([-5.0, -5.0], [5.0, 5.0]);
+pub const ARENA: ([f32; 2], [f32; 2]) =
+    ([-ARENA_HALF as f32, -ARENA_HALF as f32], [ARENA_HALF as f32, ARENA_HALF as f32]);
 /// Samples per step of the all-steps area figures (relative standard error about 1 % when the
 /// union fills a tenth of its box).
 pub const STEP_SAMPLES: u32 = 1 << 18;

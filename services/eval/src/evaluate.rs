@@ -104,7 +104,7 @@ pub fn clipped_inclusion_loss(components: &[Component], points: &[Point2], tau: 
 
 /// Runs the trials of `spec`, calling `on_trial(k, trial, seen)` after each.
 fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Result<(), String> {
-    let tau = gmipc_planner::chi2_2(spec.config.ipc.rho);
+    let tau = shared_types::chi2_2(spec.config.ipc.rho);
     let smoothing = match &spec.kind {
         ProviderKind::Model(p) => gmipc_ipc::persist::load_info(p).map(|i| i.smoothing).unwrap_or(1.0),
         _ => 1.0,
@@ -328,7 +328,7 @@ fn validity_confidence(
     mut progress: impl FnMut(usize, &Trial),
     want: [bool; 2],
 ) -> Result<(Value, Value), String> {
-    let tau = gmipc_planner::chi2_2(spec.config.ipc.rho);
+    let tau = shared_types::chi2_2(spec.config.ipc.rho);
     let (mut v, mut c) = (ValidityAcc::default(), ConfidenceAcc::default());
     let mut error = None;
     run(spec, |k, trial, seen| {

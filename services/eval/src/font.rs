@@ -50,6 +50,19 @@ pub fn glyph(c: char) -> [u8; 7] {
         '%' => [0x18, 0x19, 0x02, 0x04, 0x08, 0x13, 0x03],
         '+' => [0x00, 0x04, 0x04, 0x1F, 0x04, 0x04, 0x00],
         '_' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x1F],
+        '>' => [0x10, 0x08, 0x04, 0x02, 0x04, 0x08, 0x10],
+        '<' => [0x01, 0x02, 0x04, 0x08, 0x04, 0x02, 0x01],
         _ => [0x00; 7],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_character_the_charts_write_has_a_glyph() {
+        // The pipeline chart labels hops "sim>perc"; '>' used to draw as a blank.
+        for c in "sim>perc plan>sim p50 <= 1.5 (ms) 97% a/b, x_y: +-.".chars().filter(|c| *c != ' ') {
+            assert_ne!(super::glyph(c), [0; 7], "{c:?}");
+        }
     }
 }

@@ -1,5 +1,6 @@
-//! Evaluation: pictures of scenes and runs (and, as the issues land, metrics, the trial runner
-//! and the paper's tables).
+//! Evaluation: the in-process trial runner, training-data collection, the paper's metrics
+//! (validity, compactness, solved confidence, navigation) and their closed-loop recalibration,
+//! the Monte Carlo areas, and the pictures and charts (a small PNG canvas with its own font).
 
 pub mod areas;
 pub mod canvas;

@@ -12,7 +12,7 @@ const SIZE: u32 = 860;
 /// The arena with its grid and the true footprints filled yellow (outlined box by box when
 /// `outline`).
 fn arena_with_footprints(scene: &Scene, outline: bool) -> Canvas {
-    let mut c = Canvas::new(SIZE, -5.0, 5.0);
+    let mut c = Canvas::new(SIZE, -shared_types::ARENA_HALF, shared_types::ARENA_HALF);
     c.grid(1.0);
     for o in &scene.obstacles {
         let rects = o.footprint();
@@ -41,7 +41,7 @@ pub fn scene_plot(scene: &Scene, frame: Option<&Frame>, hfov_deg: f64, robot_rad
     if let Some(f) = frame {
         for p in &f.points {
             let w = f.pose.to_world(p);
-            if w[0].abs() > 5.0 || w[1].abs() > 5.0 {
+            if w[0].abs() as f64 > shared_types::ARENA_HALF || w[1].abs() as f64 > shared_types::ARENA_HALF {
                 continue;
             }
             let colour = if w[2] > 0.03 { BLUE } else { [190, 200, 215] };
@@ -92,7 +92,7 @@ pub fn step_plot(
             [grid.origin[0] as f64 + (i as f64 + 0.5) * cs, grid.origin[1] as f64 + (j as f64 + 0.5) * cs];
         c.dot(p, 2.2, BLUE);
     }
-    ellipses(&mut c, mixture, gmipc_planner::chi2_2(rho), 2.0);
+    ellipses(&mut c, mixture, shared_types::chi2_2(rho), 2.0);
     for w in path.windows(2) {
         c.line(w[0], w[1], DARK_GREY, 1.5);
     }
@@ -126,7 +126,7 @@ pub fn trajectory_plot(
             c.dot(p, 1.6, BLUE);
         }
     }
-    let tau = gmipc_planner::chi2_2(rho);
+    let tau = shared_types::chi2_2(rho);
     for m in mixtures.iter().step_by(every.max(1)) {
         ellipses(&mut c, m, tau, 1.0);
     }

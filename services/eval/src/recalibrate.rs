@@ -74,7 +74,7 @@ fn drive(
     config: &Config,
     tick: &(impl Fn() + Sync),
 ) -> Result<(Vec<Vec<f64>>, usize), String> {
-    let tau = gmipc_planner::chi2_2(config.ipc.rho);
+    let tau = shared_types::chi2_2(config.ipc.rho);
     let (mut needs, mut goals) = (Vec::new(), 0);
     let mut provider = provider()?;
     for seed in seeds {

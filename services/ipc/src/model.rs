@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use crate::losses::MixtureTensors;
 
 /// Means live in the arena: 5 tanh(raw) metres.
-const ARENA_HALF: f64 = 5.0;
+use shared_types::ARENA_HALF;
 /// Scale of the Cholesky factors (m) and the ridge added to every covariance (m^2).
 const FACTOR_SCALE: f64 = 0.5;
 pub const RIDGE: f64 = 1e-3;
@@ -105,13 +105,20 @@ impl GmIpc {
 
     /// The mixture of one map of 0/1 `cells` (G x G, row-major) and its state features. The
     /// slot head reads the cells directly; the attention head gets them as a map tensor.
-    pub fn infer(&self, cells: &[u8], g: usize, state: &[f32; STATE_FEATURES], device: &Device) -> MixtureTensors {
+    pub fn infer(
+        &self,
+        cells: &[u8],
+        g: usize,
+        state: &[f32; STATE_FEATURES],
+        device: &Device,
+    ) -> MixtureTensors {
         match self {
             GmIpc::Slots(n) => n.infer(cells, g, state, device),
             GmIpc::Attention(n) => {
                 let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();
                 let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), device);
-                let states = Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), device);
+                let states =
+                    Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), device);
                 n.forward(maps, states)
             }
         }
@@ -265,5 +272,6 @@ impl AttentionNet {
 
 /// The network's state features of a robot state (x, y, vx, vy, goal x, goal y, heading).
 pub fn state_features(s: &[f32; 7]) -> [f32; STATE_FEATURES] {
-    [s[0] / 5.0, s[1] / 5.0, s[2] / 0.4, s[3] / 0.4, s[4] / 5.0, s[5] / 5.0, s[6].cos(), s[6].sin()]
+    let h = ARENA_HALF as f32;
+    [s[0] / h, s[1] / h, s[2] / 0.4, s[3] / 0.4, s[4] / h, s[5] / h, s[6].cos(), s[6].sin()]
 }

@@ -5,10 +5,9 @@
 use core::fmt;
 use core::str::FromStr;
 
-use gmipc_planner::chi2_2;
 use shared_types::config::Config;
 use shared_types::limits::K_MAX;
-use shared_types::{Component, Mixture, OccupancyHeader, Point2, Stamp, TruthHeader};
+use shared_types::{Component, Mixture, OccupancyHeader, Point2, Stamp, TruthHeader, chi2_2};
 
 use crate::em::{Gaussian, cover, fit};
 use crate::model::{GmIpc, state_features};
@@ -28,13 +27,7 @@ impl Learned {
         let device = burn::prelude::Device::flex();
         let (model, info) = crate::persist::load(path, &device)?;
         let grid = info.architecture.grid;
-        Ok(Self {
-            model,
-            device,
-            grid,
-            cov_scale: info.cov_scale,
-            least: info.serve_threshold(min_weight),
-        })
+        Ok(Self { model, device, grid, cov_scale: info.cov_scale, least: info.serve_threshold(min_weight) })
     }
 
     fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {

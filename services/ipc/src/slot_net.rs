@@ -16,6 +16,7 @@ use burn::tensor::activation::sigmoid;
 use crate::losses::MixtureTensors;
 use crate::model::{Architecture, RIDGE, STATE_FEATURES};
 use crate::slots::{Pose, SLOT_FEATURES, Slot, extract};
+use shared_types::ARENA_HALF;
 
 /// Components per slot: an L-shaped cluster needs two.
 pub const PER_SLOT: usize = 2;
@@ -58,7 +59,7 @@ pub struct SlotInputs {
 /// The pose the state features encode (model::state_features).
 pub fn pose_of(f: &[f32]) -> Pose {
     Pose {
-        position: [f[0] as f64 * 5.0, f[1] as f64 * 5.0],
+        position: [f[0] as f64 * ARENA_HALF, f[1] as f64 * ARENA_HALF],
         velocity: [f[2] as f64 * 0.4, f[3] as f64 * 0.4],
         heading: (f[7] as f64).atan2(f[6] as f64),
     }
@@ -99,7 +100,13 @@ impl SlotNet {
 
     /// The mixture of one map given as 0/1 cells (G x G, row-major) and its state features,
     /// without a map tensor: the provider's path, which never reads the map back from burn.
-    pub fn infer(&self, cells: &[u8], g: usize, state: &[f32; STATE_FEATURES], device: &Device) -> MixtureTensors {
+    pub fn infer(
+        &self,
+        cells: &[u8],
+        g: usize,
+        state: &[f32; STATE_FEATURES],
+        device: &Device,
+    ) -> MixtureTensors {
         let inp = self.inputs_with(1, g, device, |_, out| out.copy_from_slice(cells), state);
         self.forward_inputs(inp).0
     }
@@ -265,10 +272,14 @@ mod tests {
             cells[j * g + i] = 1;
         }
         let state = state_features(&[0.5, -3.0, 0.1, 0.2, 0.0, 4.0, 1.2]);
-        for model in [GmIpc::new(&arch(), &device), GmIpc::new(&Architecture { head: Head::Attention, ..arch() }, &device)] {
+        for model in [
+            GmIpc::new(&arch(), &device),
+            GmIpc::new(&Architecture { head: Head::Attention, ..arch() }, &device),
+        ] {
             let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();
             let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), &device);
-            let states = Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), &device);
+            let states =
+                Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), &device);
             let batch = model.forward(maps, states);
             let one = model.infer(&cells, g, &state, &device);
             assert_eq!(values(one.means), values(batch.means));

@@ -14,7 +14,7 @@ pub const SLOT_FEATURES: usize = 18;
 /// Camera half field of view (rad) and range (m), for the in-view feature.
 const HALF_FOV: f64 = std::f64::consts::FRAC_PI_4;
 const RANGE: f64 = 6.0;
-const ARENA_HALF: f64 = 5.0;
+use shared_types::ARENA_HALF;
 
 /// One perceived cluster in the world frame.
 #[derive(Debug, Clone, PartialEq)]

@@ -155,10 +155,12 @@ impl Transform {
     }
 }
 
-/// Cell index of a world point on the G x G grid over [-5, 5]^2, if inside.
+const HALF: f32 = shared_types::ARENA_HALF as f32;
+
+/// Cell index of a world point on the G x G grid over the arena, if inside.
 fn cell_index(p: [f32; 2], g: usize) -> Option<usize> {
-    let cs = 10.0 / g as f32;
-    let (i, j) = (((p[0] + 5.0) / cs).floor(), ((p[1] + 5.0) / cs).floor());
+    let cs = 2.0 * HALF / g as f32;
+    let (i, j) = (((p[0] + HALF) / cs).floor(), ((p[1] + HALF) / cs).floor());
     (i >= 0.0 && j >= 0.0 && (i as usize) < g && (j as usize) < g).then(|| j as usize * g + i as usize)
 }
 
@@ -195,7 +197,7 @@ pub fn batch_with(
     let mut drawn = Vec::with_capacity(b);
     let mut drawn_obstacle = Vec::with_capacity(b);
     let mut free_map = vec![0u8; cells];
-    let cs = 10.0 / g as f32;
+    let cs = 2.0 * HALF / g as f32;
     for (j, &n) in idx.iter().enumerate() {
         let tf = if augment && opts.augment_shift >= 0 {
             let s = opts.augment_shift;
@@ -207,7 +209,7 @@ pub fn batch_with(
         split.map(n, &mut map);
         let out = &mut maps[j * cells..(j + 1) * cells];
         for (c, _) in map.iter().enumerate().filter(|(_, v)| **v == 1) {
-            let centre = [-5.0 + ((c % g) as f32 + 0.5) * cs, -5.0 + ((c / g) as f32 + 0.5) * cs];
+            let centre = [-HALF + ((c % g) as f32 + 0.5) * cs, -HALF + ((c / g) as f32 + 0.5) * cs];
             if let Some(d) = cell_index(tf.point(centre), g) {
                 out[d] = 1.0;
             }
@@ -235,7 +237,7 @@ pub fn batch_with(
         let (lo, hi) = truth.iter().fold(([f32::MAX; 2], [f32::MIN; 2]), |(lo, hi), p| {
             ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])])
         });
-        let centre = |c: usize| [-5.0 + ((c % g) as f32 + 0.5) * cs, -5.0 + ((c / g) as f32 + 0.5) * cs];
+        let centre = |c: usize| [-HALF + ((c % g) as f32 + 0.5) * cs, -HALF + ((c / g) as f32 + 0.5) * cs];
         let all_free: Vec<usize> = (0..cells).filter(|&c| free_map[c] == 1).collect();
         let close: Vec<usize> = all_free
             .iter()

@@ -49,7 +49,9 @@ impl CellMap {
 
     fn index(&self, k: Key) -> Option<usize> {
         let [x, y, z] = [k.0 as i64 - self.lo[0], k.1 as i64 - self.lo[1], k.2 as i64 - self.lo[2]];
-        let inside = (0..self.dims[0]).contains(&x) && (0..self.dims[1]).contains(&y) && (0..self.dims[2]).contains(&z);
+        let inside = (0..self.dims[0]).contains(&x)
+            && (0..self.dims[1]).contains(&y)
+            && (0..self.dims[2]).contains(&z);
         inside.then(|| ((z * self.dims[1] + y) * self.dims[0] + x) as usize)
     }
 

@@ -149,7 +149,8 @@ impl Clusterer {
                 let Some(c) = self.cells.get((x + dx, y + dy, z + dz)) else { continue };
                 let (at, len) = self.runs[c as usize];
                 let b = &self.order[at as usize..(at + len) as usize];
-                let (ra, rb) = (find(&mut self.parent, a[0].1 as usize), find(&mut self.parent, b[0].1 as usize));
+                let (ra, rb) =
+                    (find(&mut self.parent, a[0].1 as usize), find(&mut self.parent, b[0].1 as usize));
                 if ra == rb {
                     continue;
                 }
@@ -248,7 +249,9 @@ mod tests {
             let n = 50 + round * 20;
             let side = 0.5 + round as f32 * 0.1;
             let pts: Vec<[f32; 3]> = (0..n)
-                .map(|_| [rng.random_range(-side..side), rng.random_range(-side..side), rng.random_range(0.0..0.6)])
+                .map(|_| {
+                    [rng.random_range(-side..side), rng.random_range(-side..side), rng.random_range(0.0..0.6)]
+                })
                 .collect();
             let mut c = Clusterer::default();
             c.downsample(&pts, 0.05);
@@ -273,4 +276,3 @@ mod tests {
         assert_eq!(c.clusters(0.05, 1).len(), 100);
     }
 }
-

@@ -149,15 +149,6 @@ impl Perception {
         self.grid
     }
 
-    pub fn compute(&self) -> &Compute {
-        &self.compute
-    }
-
-    /// y-hat of the last frame (world xy of the points inside the boxes).
-    pub fn yhat(&self) -> &[[f32; 2]] {
-        &self.yhat
-    }
-
     /// One message step: the occupancy header (trace and robot carried over from the cloud) and
     /// the map, from one cloud.
     pub fn process(

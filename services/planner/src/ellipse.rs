@@ -5,11 +5,6 @@
 
 use shared_types::Component;
 
-/// chi^2 quantile with 2 degrees of freedom: tau = -2 ln(1 - rho).
-pub fn chi2_2(rho: f64) -> f64 {
-    -2.0 * (-rho).ln_1p()
-}
-
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ellipse {
     pub center: [f64; 2],
@@ -87,11 +82,6 @@ impl Ellipse {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn chi2_quantile_of_95_percent() {
-        assert!((chi2_2(0.95) - 5.991464547).abs() < 1e-8);
-    }
 
     #[test]
     fn axes_and_orientation_from_the_covariance() {

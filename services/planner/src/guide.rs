@@ -8,7 +8,7 @@ use std::collections::BinaryHeap;
 
 use crate::ellipse::Ellipse;
 
-const HALF: f64 = 5.0;
+use shared_types::ARENA_HALF as HALF;
 /// The goal's free region is flooded up to this many cells before A* runs: a goal walled in by
 /// ellipses is then found unreachable without A* visiting every free cell of the arena first.
 const ENCLOSED_LIMIT: usize = 1500;

@@ -9,6 +9,6 @@ mod mpc;
 mod pattern;
 mod qp;
 
-pub use ellipse::{Ellipse, chi2_2};
+pub use ellipse::Ellipse;
 pub use gamma::adaptive_gamma;
 pub use mpc::{Plan, Planner};

@@ -5,17 +5,15 @@ use std::collections::VecDeque;
 use std::time::Instant;
 
 use shared_types::config::{Config, GammaMode, PlannerConfig};
-use shared_types::{Command, Component, Mixture, PlanStatus, RobotState, Stamp, Trace};
+use shared_types::{ARENA_HALF, Command, Component, Mixture, PlanStatus, RobotState, Stamp, Trace, chi2_2};
 
-use crate::ellipse::{Ellipse, chi2_2};
+use crate::ellipse::Ellipse;
 use crate::gamma::adaptive_gamma;
 use crate::guide::Guide;
 use crate::qp::{Qp, sizes};
 
 /// A slack above this counts as active (the step is "relaxed").
 const SLACK_ACTIVE: f64 = 1e-4;
-/// Robots keep this far inside the arena border (m).
-const ARENA_HALF: f64 = 5.0;
 
 /// The planner's answer for one control step.
 #[derive(Debug, Clone, PartialEq)]

@@ -207,7 +207,7 @@ fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
     for _ in 0..config.planner.memory_steps {
         planner.plan(&robot, &[a]);
     }
-    let eb = Ellipse::from_component(&b, gmipc_planner::chi2_2(config.ipc.rho), config.robot.radius);
+    let eb = Ellipse::from_component(&b, shared_types::chi2_2(config.ipc.rho), config.robot.radius);
     let mut robot = robot;
     for step in 0..20 {
         let plan = planner.plan(&robot, &[b]);

@@ -12,7 +12,7 @@ use crate::furniture::{ChairSize, FurnitureKind, Obstacle, SofaSize, chair, l_so
 /// Robot-sized clearances that make a scene usable.
 pub const MIN_GAP: f64 = 0.5;
 const START_CLEARANCE: f64 = 0.6;
-const ARENA_HALF: f64 = 5.0;
+use shared_types::ARENA_HALF;
 /// Random streams (see `rng_for`).
 pub(crate) const STREAM_SCENE: u64 = 1;
 

@@ -22,7 +22,7 @@ use crate::geometry::Box3;
 use crate::scene::Scene;
 
 const WHAT: &str = "scene";
-const ARENA_HALF: f64 = 5.0;
+use shared_types::ARENA_HALF;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,6 +1,7 @@
 //! A stand-in perception stage for the stage-swapping test: a different program speaking the
 //! same services and types. It skips boxes altogether and marks every cell that holds a
-//! non-floor return.
+//! non-floor return. On SIGTERM it says on stderr how many maps it served: a marker that only
+//! this program writes, so a test can tell that the swap really happened.
 
 use std::time::Duration;
 
@@ -24,10 +25,14 @@ fn main() {
         SlicePublisher::<OccupancyHeader, u8>::new(&bus, Topic::Occupancy.as_str(), grid.len()).expect("pub");
     println!("ready");
     let mut counts = vec![0u32; grid.len()];
+    let mut served = 0u64;
     loop {
         let cloud = match clouds.recv(Duration::from_secs(3600)) {
             Ok(c) => c,
-            Err(BusError::Terminated) => return,
+            Err(BusError::Terminated) => {
+                eprintln!("[alt-perception] served {served} maps");
+                return;
+            }
             Err(e) => {
                 eprintln!("[alt-perception] {e}");
                 continue;
@@ -51,5 +56,6 @@ fn main() {
             out.trace.stamp(Stamp::PerceptionPublish);
         })
         .expect("send");
+        served += 1;
     }
 }

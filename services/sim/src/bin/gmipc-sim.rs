@@ -53,9 +53,7 @@ fn main() -> ExitCode {
 }
 
 fn write(path: PathBuf, bytes: &[u8]) -> Result<(), String> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)
-        .and_then(|_| std::fs::rename(&tmp, &path))
+    shared_types::files::atomic_write(&path, bytes)
         .map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 

@@ -1,0 +1,46 @@
+//! `gmipc train` calibrates for the config the model will be served with.
+
+use std::process::Command;
+
+fn gmipc(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_gmipc")).args(args).env("GMIPC_COMPUTE", "cpu").output().unwrap()
+}
+
+#[test]
+fn calibration_counts_the_components_the_configured_min_weight_serves() {
+    let dir = std::env::temp_dir().join(format!("gmipc-train-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = dir.join("data");
+    let o = gmipc(&["datagen", "--scenario", "chair", "--trials", "2", "--out", data.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg = dir.join("serve.toml");
+    std::fs::write(&cfg, "[ipc]\nmin_weight = 0.4\n").unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[ipc]\nmin_weight = 7\n").unwrap();
+    for (config, want) in [(None, None), (Some(&cfg), Some(0.4)), (Some(&bad), None)] {
+        let model = dir.join("m.safetensors");
+        let mut args = vec!["train", "--data", data.to_str().unwrap(), "--components", "2", "--epochs", "1"];
+        args.extend(["--out", model.to_str().unwrap()]);
+        if let Some(c) = config {
+            args.extend(["--config", c.to_str().unwrap()]);
+        }
+        let o = gmipc(&args);
+        if config == Some(&bad) {
+            // Refused before training, naming the key; nothing written.
+            assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+            assert!(String::from_utf8_lossy(&o.stderr).contains("ipc.min_weight"));
+            continue;
+        }
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let side: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("m.json")).unwrap()).unwrap();
+        let used = side["calibration"]["min_weight"].as_f64().unwrap();
+        let default = shared_types::config::IpcConfig::default().min_weight;
+        // The slot head serves from its own weight or the config's, whichever is larger.
+        let serve = side["serve_weight"].as_f64().unwrap_or(0.0);
+        assert_eq!(used, want.unwrap_or(default).max(serve), "{side}");
+        std::fs::remove_file(&model).unwrap();
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,82 @@
+//! Files are written whole or not at all: into a temporary file beside the target, then renamed.
+//! The one helper every crate uses.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+static NEXT: AtomicU64 = AtomicU64::new(0);
+
+/// A temporary name beside `path`, unique to this process and call: `x.safetensors` and `x.json`
+/// written at once (or two threads writing one file) never share one.
+pub fn temp_path(path: &Path) -> std::io::Result<PathBuf> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::other(format!("{} is not a file path", path.display())))?;
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    Ok(path.with_file_name(format!(".{}.tmp-{}-{n}", name.to_string_lossy(), std::process::id())))
+}
+
+/// Writes `bytes` to `path` through a synced temporary file and a rename; on failure the
+/// temporary file is removed and `path` is as it was.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = temp_path(path)?;
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_model_and_its_sidecar_never_share_a_temporary_file() {
+        // The helper in the dataset module used `with_extension("tmp")`: both were `m.tmp`.
+        let (a, b) =
+            (temp_path(Path::new("d/m.safetensors")).unwrap(), temp_path(Path::new("d/m.json")).unwrap());
+        assert_ne!(a, b);
+        assert_eq!(a.parent(), Some(Path::new("d")));
+        assert_ne!(temp_path(Path::new("d/m.json")).unwrap(), b, "two writes of one file");
+    }
+
+    #[test]
+    fn concurrent_writes_of_two_files_keep_their_own_bytes() {
+        let dir = std::env::temp_dir().join(format!("gmipc-files-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (w, s) = (dir.join("m.safetensors"), dir.join("m.json"));
+        std::thread::scope(|t| {
+            for _ in 0..20 {
+                t.spawn(|| atomic_write(&w, &[7u8; 4096]).unwrap());
+                t.spawn(|| atomic_write(&s, b"{}").unwrap());
+            }
+        });
+        assert_eq!(std::fs::read(&w).unwrap(), vec![7u8; 4096]);
+        assert_eq!(std::fs::read(&s).unwrap(), b"{}");
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).collect();
+        assert_eq!(left.len(), 2, "no temporary file left: {left:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_failed_write_leaves_the_target_as_it_was() {
+        let dir = std::env::temp_dir().join(format!("gmipc-files-fail-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let target = dir.join("keep.json");
+        std::fs::write(&target, b"old").unwrap();
+        // A directory where the file should go: the rename fails.
+        let blocked = dir.join("sub");
+        std::fs::create_dir_all(blocked.join("x")).unwrap();
+        assert!(atomic_write(&blocked, b"new").is_err());
+        assert_eq!(std::fs::read(&target).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "no temporary file left");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
