@@ -230,9 +230,8 @@ fn load_split(dir: &Path, name: &str) -> Result<Split, Failure> {
     Split::load(&dir.join(format!("{name}.safetensors"))).map_err(Failure::input)
 }
 
-pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
-    // Read first: a bad config fails before any training.
-    let serving = load_config(&args.config)?;
+/// The flags' own checks, before any data is read; the head they ask for.
+fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
     if args.components == 0 || args.components > shared_types::limits::K_MAX {
         return Err(Failure::input(format!(
             "--components {} must be 1..={}",
@@ -272,10 +271,21 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             args.calibration_epsilon, args.calibration_quantile
         )));
     }
+    if !(args.max_trace > 0.0 && args.max_trace.is_finite()) {
+        return Err(Failure::input(format!(
+            "--max-trace must be a positive number of m^2, got {}",
+            args.max_trace
+        )));
+    }
+    Ok(head)
+}
+
+/// The splits of every --data directory joined (one grid for all), and the scenarios they hold.
+fn load_training_data(dirs: &[PathBuf]) -> Result<(String, Split, Split, Split), Failure> {
     let mut scenarios = Vec::new();
     let (mut train_split, mut val_split, mut calib_split): (Option<Split>, Option<Split>, Option<Split>) =
         (None, None, None);
-    for dir in &args.data {
+    for dir in dirs {
         let manifest: Manifest = std::fs::read(dir.join("manifest.json"))
             .map_err(|e| {
                 Failure::input(format!("{}: no manifest.json ({e}); run gmipc datagen first", dir.display()))
@@ -302,11 +312,54 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             }
         }
     }
-    let (train_split, val_split, calib_split) = (
-        train_split.expect("--data is required"),
-        val_split.expect("--data is required"),
-        calib_split.expect("--data is required"),
+    scenarios.dedup();
+    let missing = || Failure::input("--data is required");
+    Ok((
+        scenarios.join("+"),
+        train_split.ok_or_else(missing)?,
+        val_split.ok_or_else(missing)?,
+        calib_split.ok_or_else(missing)?,
+    ))
+}
+
+/// `info` with the covariance scale chosen on the calibration split, counting the components
+/// served from `min_weight` on, and what it counted.
+fn calibrated(
+    args: &TrainArgs,
+    model: &gmipc_ipc::model::GmIpc,
+    calib_split: &Split,
+    info: ModelInfo,
+    min_weight: f64,
+    device: &burn::prelude::Device,
+) -> Result<ModelInfo, Failure> {
+    let tau = shared_types::chi2_2(info.rho);
+    let need = needed_scales(model, calib_split, tau, min_weight, device);
+    let c = calibrate(&need, args.calibration_quantile, args.calibration_epsilon).map_err(|e| {
+        Failure::runtime(format!("calibration failed: {e} (--no-calibration serves the network as trained)"))
+    })?;
+    println!(
+        "calibration on {} steps: covariance scale {:.3} (conformal {:.3}); inclusion {:.4} -> {:.4}, valid steps {:.1} % -> {:.1} %",
+        c.samples,
+        c.scale,
+        c.conformal_scale,
+        c.inclusion_before,
+        c.inclusion_after,
+        100.0 * c.valid_before,
+        100.0 * c.valid_after
     );
+    // What the scale counted, so a sidecar says which components it was calibrated for.
+    let mut calibration = serde_json::to_value(&c).ok();
+    if let Some(serde_json::Value::Object(m)) = calibration.as_mut() {
+        m.insert("min_weight".into(), min_weight.into());
+    }
+    Ok(ModelInfo { cov_scale: c.scale, calibration, ..info })
+}
+
+pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
+    // Read first: a bad config or flag fails before any data is read or any training.
+    let serving = load_config(&args.config)?;
+    let head = check_train_args(&args)?;
+    let (scenario, train_split, val_split, calib_split) = load_training_data(&args.data)?;
     if args.own_obstacles {
         let unlabelled = [&train_split, &val_split]
             .iter()
@@ -319,8 +372,6 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             ));
         }
     }
-    scenarios.dedup();
-    let scenario = scenarios.join("+");
     let opts = TrainOptions {
         components: args.components,
         epochs: args.epochs,
@@ -335,12 +386,6 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         own_obstacles: args.own_obstacles,
         ..TrainOptions::default()
     };
-    if !(args.max_trace > 0.0 && args.max_trace.is_finite()) {
-        return Err(Failure::input(format!(
-            "--max-trace must be a positive number of m^2, got {}",
-            args.max_trace
-        )));
-    }
     let arch = Architecture {
         components: args.components,
         grid: train_split.width,
@@ -415,30 +460,8 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     let info = if args.no_calibration {
         info
     } else {
-        let tau = shared_types::chi2_2(opts.rho);
         let min_weight = info.serve_threshold(serving.ipc.min_weight);
-        let need = needed_scales(&model, &calib_split, tau, min_weight, &device);
-        let c = calibrate(&need, args.calibration_quantile, args.calibration_epsilon).map_err(|e| {
-            Failure::runtime(format!(
-                "calibration failed: {e} (--no-calibration serves the network as trained)"
-            ))
-        })?;
-        println!(
-            "calibration on {} steps: covariance scale {:.3} (conformal {:.3}); inclusion {:.4} -> {:.4}, valid steps {:.1} % -> {:.1} %",
-            c.samples,
-            c.scale,
-            c.conformal_scale,
-            c.inclusion_before,
-            c.inclusion_after,
-            100.0 * c.valid_before,
-            100.0 * c.valid_after
-        );
-        // What the scale counted, so a sidecar says which components it was calibrated for.
-        let mut calibration = serde_json::to_value(&c).ok();
-        if let Some(serde_json::Value::Object(m)) = calibration.as_mut() {
-            m.insert("min_weight".into(), min_weight.into());
-        }
-        ModelInfo { cov_scale: c.scale, calibration, ..info }
+        calibrated(&args, &model, &calib_split, info, min_weight, &device)?
     };
     persist::save(&model, &info, &args.out).map_err(Failure::runtime)?;
     let log_path = args.out.with_extension("train.csv");

@@ -1,11 +1,6 @@
 //! `gmipc`: the command-line front of the project. Each subcommand lives in a module of its own.
 
 mod bench;
-mod bench_ipc;
-mod bench_kernels;
-mod bench_pipeline;
-mod bench_replay;
-mod bench_transport;
 mod calibrate_cmd;
 mod eval_cmd;
 mod info;

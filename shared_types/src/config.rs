@@ -413,123 +413,174 @@ impl Config {
 
     /// Checks every value against its allowed range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let r = &self.run;
-        in_range("run.dt", r.dt, 1e-3, 1.0)?;
-        in_range_u("run.max_steps", r.max_steps as u64, 1, 1_000_000)?;
-        in_range_u("run.stage_deadline_ms", r.stage_deadline_ms, 1, 600_000)?;
+        self.run.validate()?;
+        self.robot.validate()?;
+        self.truth.validate()?;
+        self.camera.validate()?;
+        self.perception.validate()?;
+        self.planner.validate()?;
+        self.grid.validate()?;
+        self.ipc.validate()
+    }
+}
 
-        let b = &self.robot;
-        in_range("robot.radius", b.radius, 0.0, 2.0)?;
-        in_range("robot.max_speed", b.max_speed, 1e-3, 10.0)?;
-        in_range("robot.goal_tolerance", b.goal_tolerance, 1e-3, 5.0)?;
-        in_range("robot.heading_smoothing", b.heading_smoothing, 0.01, 1.0)?;
-        in_range("truth.sample_spacing", self.truth.sample_spacing, 0.005, 0.5)?;
-        in_range_u("truth.min_visible_hits", self.truth.min_visible_hits as u64, 1, 100_000)?;
+impl RunConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range("run.dt", self.dt, 1e-3, 1.0)?;
+        in_range_u("run.max_steps", self.max_steps as u64, 1, 1_000_000)?;
+        in_range_u("run.stage_deadline_ms", self.stage_deadline_ms, 1, 600_000)?;
+        Ok(())
+    }
+}
 
-        let c = &self.camera;
-        in_range_u("camera.width", c.width as u64, 4, 4096)?;
-        in_range_u("camera.height", c.height as u64, 4, 4096)?;
-        if c.width as u64 * c.height as u64 > MAX_CAMERA_PIXELS as u64 {
+impl RobotConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range("robot.radius", self.radius, 0.0, 2.0)?;
+        in_range("robot.max_speed", self.max_speed, 1e-3, 10.0)?;
+        in_range("robot.goal_tolerance", self.goal_tolerance, 1e-3, 5.0)?;
+        in_range("robot.heading_smoothing", self.heading_smoothing, 0.01, 1.0)?;
+        Ok(())
+    }
+}
+
+impl TruthConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range("truth.sample_spacing", self.sample_spacing, 0.005, 0.5)?;
+        in_range_u("truth.min_visible_hits", self.min_visible_hits as u64, 1, 100_000)?;
+        Ok(())
+    }
+}
+
+impl CameraConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range_u("camera.width", self.width as u64, 4, 4096)?;
+        in_range_u("camera.height", self.height as u64, 4, 4096)?;
+        if self.width as u64 * self.height as u64 > MAX_CAMERA_PIXELS as u64 {
             return Err(bad_key(
                 "camera.width",
-                format!("{} x {} is more than {MAX_CAMERA_PIXELS} pixels", c.width, c.height),
+                format!("{} x {} is more than {MAX_CAMERA_PIXELS} pixels", self.width, self.height),
             ));
         }
-        in_range("camera.hfov_deg", c.hfov_deg, 1.0, 170.0)?;
-        in_range("camera.vfov_deg", c.vfov_deg, 1.0, 170.0)?;
-        in_range("camera.mount_height", c.mount_height, 0.0, 5.0)?;
-        in_range("camera.range_min", c.range_min, 0.0, 100.0)?;
-        in_range("camera.range_max", c.range_max, 0.01, 100.0)?;
-        if c.range_min >= c.range_max {
+        in_range("camera.hfov_deg", self.hfov_deg, 1.0, 170.0)?;
+        in_range("camera.vfov_deg", self.vfov_deg, 1.0, 170.0)?;
+        in_range("camera.mount_height", self.mount_height, 0.0, 5.0)?;
+        in_range("camera.range_min", self.range_min, 0.0, 100.0)?;
+        in_range("camera.range_max", self.range_max, 0.01, 100.0)?;
+        if self.range_min >= self.range_max {
             return Err(bad_key(
                 "camera.range_min",
-                format!("= {} is not below camera.range_max = {}", c.range_min, c.range_max),
+                format!("= {} is not below camera.range_max = {}", self.range_min, self.range_max),
             ));
         }
-        in_range("camera.noise_base", c.noise_base, 0.0, 1.0)?;
-        in_range("camera.noise_per_m2", c.noise_per_m2, 0.0, 1.0)?;
-        in_range("camera.dropout", c.dropout, 0.0, 1.0)?;
+        in_range("camera.noise_base", self.noise_base, 0.0, 1.0)?;
+        in_range("camera.noise_per_m2", self.noise_per_m2, 0.0, 1.0)?;
+        in_range("camera.dropout", self.dropout, 0.0, 1.0)?;
+        Ok(())
+    }
+}
 
-        let e = &self.perception;
-        in_range("perception.floor_height", e.floor_height, 0.0, 1.0)?;
-        in_range("perception.voxel", e.voxel, 0.005, 1.0)?;
-        in_range("perception.cluster_radius", e.cluster_radius, 0.01, 2.0)?;
-        in_range_u("perception.min_cluster_voxels", e.min_cluster_voxels as u64, 1, 100_000)?;
+impl PerceptionConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range("perception.floor_height", self.floor_height, 0.0, 1.0)?;
+        in_range("perception.voxel", self.voxel, 0.005, 1.0)?;
+        in_range("perception.cluster_radius", self.cluster_radius, 0.01, 2.0)?;
+        in_range_u("perception.min_cluster_voxels", self.min_cluster_voxels as u64, 1, 100_000)?;
         for (key, v) in [
-            ("perception.miss_base", e.miss_base),
-            ("perception.miss_sparse", e.miss_sparse),
-            ("perception.miss_far_per_m", e.miss_far_per_m),
-            ("perception.false_box_rate", e.false_box_rate),
+            ("perception.miss_base", self.miss_base),
+            ("perception.miss_sparse", self.miss_sparse),
+            ("perception.miss_far_per_m", self.miss_far_per_m),
+            ("perception.false_box_rate", self.false_box_rate),
         ] {
             in_range(key, v, 0.0, 1.0)?;
         }
-        in_range("perception.miss_sparse_voxels", e.miss_sparse_voxels, 1e-3, 1e6)?;
-        in_range("perception.miss_far_from", e.miss_far_from, 0.0, 100.0)?;
-        in_range("perception.jitter_center", e.jitter_center, 0.0, 5.0)?;
-        in_range("perception.jitter_size", e.jitter_size, 0.0, 1.0)?;
-        in_range("perception.jitter_yaw_deg", e.jitter_yaw_deg, 0.0, 180.0)?;
-        in_range_u("perception.memory_frames", e.memory_frames as u64, 1, 50)?;
-        in_range_u("perception.confirmed_frames", e.confirmed_frames as u64, 0, 100_000)?;
+        in_range("perception.miss_sparse_voxels", self.miss_sparse_voxels, 1e-3, 1e6)?;
+        in_range("perception.miss_far_from", self.miss_far_from, 0.0, 100.0)?;
+        in_range("perception.jitter_center", self.jitter_center, 0.0, 5.0)?;
+        in_range("perception.jitter_size", self.jitter_size, 0.0, 1.0)?;
+        in_range("perception.jitter_yaw_deg", self.jitter_yaw_deg, 0.0, 180.0)?;
+        in_range_u("perception.memory_frames", self.memory_frames as u64, 1, 50)?;
+        in_range_u("perception.confirmed_frames", self.confirmed_frames as u64, 0, 100_000)?;
+        Ok(())
+    }
+}
 
-        let p = &self.planner;
-        in_range_u("planner.horizon", p.horizon as u64, 1, 200)?;
-        in_range_u("planner.sqp_iterations", p.sqp_iterations as u64, 1, 20)?;
+impl PlannerConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range_u("planner.horizon", self.horizon as u64, 1, 200)?;
+        in_range_u("planner.sqp_iterations", self.sqp_iterations as u64, 1, 20)?;
         for (key, v) in [
-            ("planner.goal_weight", p.goal_weight),
-            ("planner.terminal_weight", p.terminal_weight),
-            ("planner.input_weight", p.input_weight),
-            ("planner.slack_linear", p.slack_linear),
-            ("planner.slack_quadratic", p.slack_quadratic),
+            ("planner.goal_weight", self.goal_weight),
+            ("planner.terminal_weight", self.terminal_weight),
+            ("planner.input_weight", self.input_weight),
+            ("planner.slack_linear", self.slack_linear),
+            ("planner.slack_quadratic", self.slack_quadratic),
         ] {
             in_range(key, v, 0.0, 1e9)?;
         }
-        in_range("planner.slack_bound", p.slack_bound, 0.0, 1e6)?;
-        in_range("planner.weight_threshold", p.weight_threshold, 0.0, 1.0)?;
-        in_range("ipc.min_weight", self.ipc.min_weight, 0.0, 1.0)?;
+        in_range("planner.slack_bound", self.slack_bound, 0.0, 1e6)?;
+        in_range("planner.weight_threshold", self.weight_threshold, 0.0, 1.0)?;
         for (key, v) in [
-            ("planner.gamma_fixed", p.gamma_fixed),
-            ("planner.gamma_min", p.gamma_min),
-            ("planner.gamma_max", p.gamma_max),
+            ("planner.gamma_fixed", self.gamma_fixed),
+            ("planner.gamma_min", self.gamma_min),
+            ("planner.gamma_max", self.gamma_max),
         ] {
             if !(v.is_finite() && v > 0.0 && v <= 1.0) {
                 return Err(bad_key(key, format!("= {v} must be in (0, 1]")));
             }
         }
-        if p.gamma_min > p.gamma_max {
+        if self.gamma_min > self.gamma_max {
             return Err(bad_key(
                 "planner.gamma_min",
-                format!("= {} is above planner.gamma_max = {}", p.gamma_min, p.gamma_max),
+                format!("= {} is above planner.gamma_max = {}", self.gamma_min, self.gamma_max),
             ));
         }
-        in_range("planner.rho_min", p.rho_min, 0.0, 1.0)?;
-        in_range("planner.rho_max", p.rho_max, 0.0, 1.0)?;
-        if p.rho_min >= p.rho_max {
+        in_range("planner.rho_min", self.rho_min, 0.0, 1.0)?;
+        in_range("planner.rho_max", self.rho_max, 0.0, 1.0)?;
+        if self.rho_min >= self.rho_max {
             return Err(bad_key(
                 "planner.rho_min",
-                format!("= {} is not below planner.rho_max = {}", p.rho_min, p.rho_max),
+                format!("= {} is not below planner.rho_max = {}", self.rho_min, self.rho_max),
             ));
         }
-        in_range("planner.distance_epsilon", p.distance_epsilon, 1e-6, 10.0)?;
-        in_range("planner.guide_lookahead", p.guide_lookahead, 0.0, 20.0)?;
-        in_range_u("planner.memory_steps", p.memory_steps as u64, 0, 1000)?;
-        in_range_u("planner.max_barriers", p.max_barriers as u64, 1, 64)?;
+        in_range("planner.distance_epsilon", self.distance_epsilon, 1e-6, 10.0)?;
+        in_range("planner.guide_lookahead", self.guide_lookahead, 0.0, 20.0)?;
+        in_range_u("planner.memory_steps", self.memory_steps as u64, 0, 1000)?;
+        in_range_u("planner.max_barriers", self.max_barriers as u64, 1, 64)?;
+        Ok(())
+    }
+}
 
-        let g = &self.grid;
-        in_range_u("grid.cells", g.cells as u64, MIN_GRID_CELLS as u64, MAX_GRID_CELLS as u64)?;
+impl GridConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range_u("grid.cells", self.cells as u64, MIN_GRID_CELLS as u64, MAX_GRID_CELLS as u64)?;
         // The scenes, the planner's bounds and the trained networks all assume the arena.
-        if g.half_extent != crate::ARENA_HALF {
+        if self.half_extent != crate::ARENA_HALF {
             return Err(bad_key(
                 "grid.half_extent",
                 format!(
                     "= {} but the grid must cover the arena, [-{a}, {a}]^2 m (shared_types::ARENA_HALF): set it to {a} or leave it out",
-                    g.half_extent,
+                    self.half_extent,
                     a = crate::ARENA_HALF
                 ),
             ));
         }
+        Ok(())
+    }
+}
 
-        if !(self.ipc.rho.is_finite() && self.ipc.rho > 0.0 && self.ipc.rho < 1.0) {
-            return Err(bad_key("ipc.rho", format!("= {} must be strictly between 0 and 1", self.ipc.rho)));
+impl IpcConfig {
+    /// Each key's range, named as in the TOML file.
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range("ipc.min_weight", self.min_weight, 0.0, 1.0)?;
+        if !(self.rho.is_finite() && self.rho > 0.0 && self.rho < 1.0) {
+            return Err(bad_key("ipc.rho", format!("= {} must be strictly between 0 and 1", self.rho)));
         }
         Ok(())
     }

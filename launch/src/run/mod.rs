@@ -68,6 +68,56 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> Failure + '_ {
 }
 
 pub fn run(args: Args) -> Result<(), Failure> {
+    let p = prepare(&args)?;
+    catch_signals();
+    let run_id = format!("run-{}-{}", std::process::id(), shared_types::monotonic_ns() % 1_000_000_000);
+    let mut s = spawn(&args, &p, &run_id)?;
+    let pids: serde_json::Map<String, serde_json::Value> =
+        s.running.iter().map(|s| (s.name.clone(), json!(s.pid()))).collect();
+    let pids_path = args.out.join("pids.json");
+    write_json(&pids_path, &pids).map_err(io(&pids_path))?;
+    println!(
+        "gmipc run {run_id}: {} seed {}, ipc {}, {} (compute: {})",
+        p.scene.scenario,
+        p.scene.seed,
+        p.provider,
+        if args.realtime { "real time" } else { "lockstep" },
+        s.adapter
+    );
+    let began = Instant::now();
+    let outcome = supervise(&mut s.running);
+    stop_all(&mut s.running, Duration::from_millis(1500));
+    s.stop.store(true, Ordering::Relaxed);
+    let recording = s.recorder.and_then(|r| r.join().ok()).unwrap_or_default();
+    outcome?;
+    let (result, csv, table) = summarise(&args, &p, &run_id, &s.adapter, began)?;
+    draw(&args, &p, &result, &csv, &recording)?;
+    println!(
+        "{}: {} steps, path {:.2} m (efficiency {}), {} fallback steps, {} missed commands",
+        result.status,
+        result.steps,
+        result.path_length_m,
+        result.path_efficiency.map_or("-".to_owned(), |e| format!("{e:.3}")),
+        result.fallback_steps,
+        result.missed_commands
+    );
+    latency::print(&table);
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+/// What a run needs before any stage starts: everything that can fail on bad input fails here.
+struct Prepared {
+    config: shared_types::Config,
+    scene: gmipc_sim::Scene,
+    /// What the ipc stage gets as --provider (a model file made absolute).
+    provider: String,
+    stages: std::collections::BTreeMap<String, Vec<String>>,
+    logs: PathBuf,
+    config_path: PathBuf,
+}
+
+fn prepare(args: &Args) -> Result<Prepared, Failure> {
     let mut config = crate::scene_cmd::load_config(&args.config)?;
     if let Some(s) = args.steps {
         config.run.max_steps = s;
@@ -107,118 +157,124 @@ pub fn run(args: Args) -> Result<(), Failure> {
     for stale in ["summary.json", "steps.csv", "sim.json", "pids.json", "trajectory.png", "snapshots.png"] {
         let _ = std::fs::remove_file(args.out.join(stale));
     }
+    Ok(Prepared { config, scene, provider, stages, logs, config_path })
+}
 
-    catch_signals();
-    let run_id = format!("run-{}-{}", std::process::id(), shared_types::monotonic_ns() % 1_000_000_000);
-    let common =
-        vec!["--run-id".to_owned(), run_id.clone(), "--config".to_owned(), config_path.display().to_string()];
-    let stage_args = |name: &str| -> Vec<String> {
-        let mut a = common.clone();
-        match name {
-            "ipc" => a.extend(["--provider".to_owned(), provider.clone()]),
-            "sim" => {
-                match &args.which.scene {
-                    Some(f) => a.extend(["--scene".to_owned(), f.display().to_string()]),
-                    None => a.extend([
-                        "--scenario".to_owned(),
-                        scene.scenario.clone(),
-                        "--seed".to_owned(),
-                        args.which.seed.to_string(),
-                    ]),
-                }
-                a.extend([
-                    "--trial".to_owned(),
-                    scene.seed.to_string(),
-                    "--out".to_owned(),
-                    args.out.display().to_string(),
-                ]);
-                a.extend(["--steps".to_owned(), config.run.max_steps.to_string()]);
-                if args.realtime {
-                    a.push("--realtime".to_owned());
-                }
+/// The stages' own arguments beyond their command: the run id and config for all, then each
+/// stage's options.
+fn stage_args(args: &Args, p: &Prepared, run_id: &str, name: &str) -> Vec<String> {
+    let mut a = vec![
+        "--run-id".to_owned(),
+        run_id.to_owned(),
+        "--config".to_owned(),
+        p.config_path.display().to_string(),
+    ];
+    match name {
+        "ipc" => a.extend(["--provider".to_owned(), p.provider.clone()]),
+        "sim" => {
+            match &args.which.scene {
+                Some(f) => a.extend(["--scene".to_owned(), f.display().to_string()]),
+                None => a.extend([
+                    "--scenario".to_owned(),
+                    p.scene.scenario.clone(),
+                    "--seed".to_owned(),
+                    args.which.seed.to_string(),
+                ]),
             }
-            _ => {}
+            a.extend([
+                "--trial".to_owned(),
+                p.scene.seed.to_string(),
+                "--out".to_owned(),
+                args.out.display().to_string(),
+            ]);
+            a.extend(["--steps".to_owned(), p.config.run.max_steps.to_string()]);
+            if args.realtime {
+                a.push("--realtime".to_owned());
+            }
         }
-        a
-    };
+        _ => {}
+    }
+    a
+}
 
-    // Downstream first, so every subscriber exists before the sim publishes step 0.
-    let mut running: Vec<Stage> = Vec::new();
-    let mut adapter = String::from("unknown");
+/// The running stages, the compute adapter perception reported and the bus recorder.
+struct Spawned {
+    running: Vec<Stage>,
+    adapter: String,
+    stop: Arc<AtomicBool>,
+    recorder: Option<std::thread::JoinHandle<recorder::Recording>>,
+}
+
+/// Starts the stages downstream first, so every subscriber exists before the sim publishes
+/// step 0, each waited for until it says `ready`; on a failure every started one is stopped.
+fn spawn(args: &Args, p: &Prepared, run_id: &str) -> Result<Spawned, Failure> {
+    let mut s = Spawned {
+        running: Vec::new(),
+        adapter: String::from("unknown"),
+        stop: Arc::new(AtomicBool::new(false)),
+        recorder: None,
+    };
     let start_stage = |name: &str, running: &mut Vec<Stage>| -> Result<Vec<String>, Failure> {
-        let cmd = &stages[name];
-        let argv = [&cmd[1..], &stage_args(name)[..]].concat();
+        let cmd = &p.stages[name];
+        let argv = [&cmd[1..], &stage_args(args, p, run_id, name)[..]].concat();
         running
-            .push(Stage::spawn(name, &pipeline::resolve(&cmd[0]), &argv, &logs).map_err(Failure::runtime)?);
+            .push(Stage::spawn(name, &pipeline::resolve(&cmd[0]), &argv, &p.logs).map_err(Failure::runtime)?);
         let stage = running.last_mut().expect("just pushed");
         stage
             .wait_line("ready", Duration::from_secs(30))
             .map_err(|e| Failure::runtime(format!("{e}{}", format_tail(&stage.tail()))))
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    let mut recorder = None;
     let started = (|| {
         for name in ["planner", "ipc", "perception"] {
-            let lines = start_stage(name, &mut running)?;
+            let lines = start_stage(name, &mut s.running)?;
             if let Some(l) = lines.iter().find_map(|l| l.strip_prefix("adapter ")) {
-                adapter = l.to_owned();
+                s.adapter = l.to_owned();
             }
         }
         let (tx, rx) = std::sync::mpsc::channel();
-        recorder = Some(recorder::start(run_id.clone(), stop.clone(), tx));
+        s.recorder = Some(recorder::start(run_id.to_owned(), s.stop.clone(), tx));
         rx.recv().map_err(|_| Failure::runtime("recorder thread died"))?.map_err(Failure::runtime)?;
-        start_stage("sim", &mut running)?;
+        start_stage("sim", &mut s.running)?;
         Ok::<_, Failure>(())
     })();
     if let Err(f) = started {
-        stop_all(&mut running, Duration::from_millis(1500));
-        stop.store(true, Ordering::Relaxed);
+        stop_all(&mut s.running, Duration::from_millis(1500));
+        s.stop.store(true, Ordering::Relaxed);
         return Err(f);
     }
-    let pids: serde_json::Map<String, serde_json::Value> =
-        running.iter().map(|s| (s.name.clone(), json!(s.pid()))).collect();
-    let pids_path = args.out.join("pids.json");
-    write_json(&pids_path, &pids).map_err(io(&pids_path))?;
-    println!(
-        "gmipc run {run_id}: {} seed {}, ipc {}, {} (compute: {adapter})",
-        scene.scenario,
-        scene.seed,
-        provider,
-        if args.realtime { "real time" } else { "lockstep" }
-    );
+    Ok(s)
+}
 
-    // Watch the stages: the sim ends the run; any other exit is a failure.
-    let began = Instant::now();
-    let outcome = loop {
+/// Watches the stages until the sim ends the run; any other exit, or SIGINT, is a failure.
+fn supervise(running: &mut [Stage]) -> Result<(), Failure> {
+    loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
-            break Err(Failure { message: "interrupted: every stage was stopped".into(), code: 130 });
+            return Err(Failure { message: "interrupted: every stage was stopped".into(), code: 130 });
         }
-        let mut done = None;
         for s in running.iter_mut() {
             if let Some(status) = s.poll() {
-                let ok = s.name == "sim" && status.success();
-                done = Some(if ok {
-                    Ok(())
-                } else {
-                    Err(Failure::runtime(format!(
-                        "stage {} died ({status}){}",
-                        s.name,
-                        format_tail(&s.tail())
-                    )))
-                });
-                break;
+                if s.name == "sim" && status.success() {
+                    return Ok(());
+                }
+                return Err(Failure::runtime(format!(
+                    "stage {} died ({status}){}",
+                    s.name,
+                    format_tail(&s.tail())
+                )));
             }
         }
-        if let Some(d) = done {
-            break d;
-        }
         std::thread::sleep(Duration::from_millis(20));
-    };
-    stop_all(&mut running, Duration::from_millis(1500));
-    stop.store(true, Ordering::Relaxed);
-    let recording = recorder.and_then(|r| r.join().ok()).unwrap_or_default();
-    outcome?;
+    }
+}
 
+/// Reads what the sim wrote and writes summary.json: the outcome, steps.csv and the latency table.
+fn summarise(
+    args: &Args,
+    p: &Prepared,
+    run_id: &str,
+    adapter: &str,
+    began: Instant,
+) -> Result<(TrialResult, String, Vec<latency::Row>), Failure> {
     let steps_path = args.out.join("steps.csv");
     let csv = std::fs::read_to_string(&steps_path)
         .map_err(|e| Failure::runtime(format!("the sim wrote no {}: {e}", steps_path.display())))?;
@@ -232,9 +288,10 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let stat = |name: &str| {
         table.iter().find(|r| r.name == name).map(|r| latency::stats(&r.values)).unwrap_or_default()
     };
+    let provider = &p.provider;
     let summary = json!({
-        "scenario": scene.scenario,
-        "seed": scene.seed,
+        "scenario": p.scene.scenario,
+        "seed": p.scene.seed,
         "ipc": if provider == "oracle" { "oracle (ground truth: upper bound)".to_owned() } else { provider.clone() },
         "success": result.success,
         "collided": result.collided,
@@ -259,7 +316,17 @@ pub fn run(args: Args) -> Result<(), Failure> {
     });
     let summary_path = args.out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io(&summary_path))?;
+    Ok((result, csv, table))
+}
 
+/// trajectory.png and snapshots.png.
+fn draw(
+    args: &Args,
+    p: &Prepared,
+    result: &TrialResult,
+    csv: &str,
+    recording: &recorder::Recording,
+) -> Result<(), Failure> {
     let mut path: Vec<[f64; 2]> = csv
         .lines()
         .skip(1)
@@ -269,53 +336,42 @@ pub fn run(args: Args) -> Result<(), Failure> {
         })
         .collect();
     path.push(result.final_position);
+    let scene = &p.scene;
     let title = format!(
         "{} SEED {} IPC {} {}",
         scene.scenario.to_uppercase(),
         scene.seed,
-        provider.to_uppercase(),
+        p.provider.to_uppercase(),
         result.status.to_uppercase()
     );
     let png = args.out.join("trajectory.png");
     trajectory_plot(
-        &scene,
+        scene,
         &path,
         &recording.seen,
         recording.grid.as_ref(),
         &recording.mixtures,
-        config.ipc.rho,
+        p.config.ipc.rho,
         15,
         &title,
     )
     .save(&png)
     .map_err(Failure::runtime)?;
     if let Some(grid) = recording.grid.as_ref() {
-        let steps = snapshot_steps(&recording, SNAPSHOTS);
+        let steps = snapshot_steps(recording, SNAPSHOTS);
         let parts: Vec<_> = steps
             .iter()
             .map(|&(mix, map)| {
                 let m = &recording.mixtures[mix];
                 let (seq, cells) = &recording.maps[map];
                 let upto = (*seq as usize + 1).min(path.len());
-                step_plot(&scene, &path[..upto], cells, grid, m, config.ipc.rho, &format!("STEP {seq}"))
+                step_plot(scene, &path[..upto], cells, grid, m, p.config.ipc.rho, &format!("STEP {seq}"))
             })
             .collect();
         if !parts.is_empty() {
             Canvas::tile(&parts, 3).save(&args.out.join("snapshots.png")).map_err(Failure::runtime)?;
         }
     }
-
-    println!(
-        "{}: {} steps, path {:.2} m (efficiency {}), {} fallback steps, {} missed commands",
-        result.status,
-        result.steps,
-        result.path_length_m,
-        result.path_efficiency.map_or("-".to_owned(), |e| format!("{e:.3}")),
-        result.fallback_steps,
-        result.missed_commands
-    );
-    latency::print(&table);
-    println!("wrote {}", args.out.display());
     Ok(())
 }
 

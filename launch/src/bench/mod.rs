@@ -1,5 +1,11 @@
 //! `gmipc bench …`: measured figures, printed as a table and written as JSON.
 
+mod ipc;
+mod kernels;
+mod pipeline;
+mod replay;
+mod transport;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -24,19 +30,19 @@ pub enum Bench {
     Perception(PerceptionArgs),
     /// Compute kernels: Monte Carlo union area (4M samples, 7 ellipses) and rasterization on
     /// the adapter in use against the CPU reference on one thread and on all cores.
-    Kernels(crate::bench_kernels::KernelArgs),
+    Kernels(kernels::KernelArgs),
     /// Transport: one hop between two processes over iceoryx2 (write in place, event wake-up,
     /// read in place) and over a Unix domain socket, for 1 KiB, 300 KiB and 4 MiB payloads.
-    Transport(crate::bench_transport::TransportArgs),
+    Transport(transport::TransportArgs),
     /// Pipeline: the four-process lockstep run with the learned model, per stage, per hop and
     /// end to end, over several runs.
-    Pipeline(crate::bench_pipeline::PipelineArgs),
+    Pipeline(pipeline::PipelineArgs),
     /// Mixture provider: time per map of a model (or em) on the maps of one recorded
     /// closed-loop trial.
-    Ipc(crate::bench_ipc::IpcArgs),
+    Ipc(ipc::IpcArgs),
     /// The receiving end of `bench transport` (started by it).
     #[command(hide = true)]
-    TransportPeer(crate::bench_transport::PeerArgs),
+    TransportPeer(transport::PeerArgs),
     /// Training step throughput (forward + backward + Adam, batch 16, 128 x 128 maps) and
     /// single-map inference time of the GM-IPC network on burn-flex.
     Train(TrainBenchArgs),
@@ -149,11 +155,11 @@ pub fn run(bench: Bench) -> Result<(), Failure> {
         Bench::Planner(a) => planner(a),
         Bench::Perception(a) => perception(a),
         Bench::Train(a) => train_bench(a),
-        Bench::Kernels(a) => crate::bench_kernels::kernels(a),
-        Bench::Transport(a) => crate::bench_transport::transport(a),
-        Bench::Pipeline(a) => crate::bench_pipeline::pipeline(a),
-        Bench::TransportPeer(a) => crate::bench_transport::peer(a),
-        Bench::Ipc(a) => crate::bench_ipc::ipc(a),
+        Bench::Kernels(a) => kernels::kernels(a),
+        Bench::Transport(a) => transport::transport(a),
+        Bench::Pipeline(a) => pipeline::pipeline(a),
+        Bench::TransportPeer(a) => transport::peer(a),
+        Bench::Ipc(a) => ipc::ipc(a),
     }
 }
 
@@ -294,14 +300,14 @@ fn replay_row(
         return Ok(None);
     }
     let provider: gmipc_ipc::ProviderKind = args.replay.parse().map_err(Failure::input)?;
-    let mixtures = crate::bench_replay::recorded(&provider, args.replay_scenario, args.replay_seed, config)?;
+    let mixtures = replay::recorded(&provider, args.replay_scenario, args.replay_seed, config)?;
     if mixtures.is_empty() {
         return Err(Failure::runtime("the replayed trial recorded no step"));
     }
     let (mut ms, mut barriers, mut iters, mut fallbacks) = (Vec::new(), Vec::new(), Vec::new(), 0);
     let mut parts: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     for _ in 0..args.runs {
-        let r = crate::bench_replay::replay(&mixtures, config);
+        let r = replay::replay(&mixtures, config);
         for (all, run) in parts.iter_mut().zip(r.parts) {
             all.extend(run);
         }
