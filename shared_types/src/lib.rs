@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod limits;
 pub mod messages;
 pub mod services;
+pub mod stage;
 pub mod trace;
 pub mod validate;
 

@@ -206,6 +206,13 @@ impl GridSpec {
         self.cells_x as usize * self.cells_y as usize
     }
 
+    /// The row-major index of the cell holding world point (x, y), if the grid covers it.
+    pub fn cell_of(&self, x: f32, y: f32) -> Option<usize> {
+        let (i, j) = ((x - self.origin[0]) / self.cell_size, (y - self.origin[1]) / self.cell_size);
+        let inside = i >= 0.0 && j >= 0.0 && i < self.cells_x as f32 && j < self.cells_y as f32;
+        inside.then(|| j as usize * self.cells_x as usize + i as usize)
+    }
+
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

@@ -13,7 +13,7 @@ use gpu_kernels::Compute;
 use shared_types::config::{ComputePolicy, Config};
 
 mod common;
-use common::{bin, gmipc};
+use common::{bin, example, gmipc};
 
 fn out_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("gmipc-pipeline-{tag}-{}", std::process::id()));
@@ -95,7 +95,7 @@ fn a_stage_swapped_through_the_pipeline_config_runs() {
         &pipeline,
         format!(
             "[stages]\nsim = \"gmipc-sim\"\nperception = \"{}\"\nipc = \"gmipc-ipc\"\nplanner = \"gmipc-planner\"\n",
-            bin("alt-perception").display()
+            example("perception_stage").display()
         ),
     )
     .unwrap();
@@ -119,7 +119,7 @@ fn a_stage_swapped_through_the_pipeline_config_runs() {
     // Only the replacement writes this line: the stock stage logs nothing here.
     let log = std::fs::read_to_string(out.join("logs/perception.log")).unwrap();
     let served: u64 = log
-        .strip_prefix("[alt-perception] served ")
+        .strip_prefix("[perception-example] served ")
         .and_then(|r| r.trim().strip_suffix(" maps"))
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("the replacement's marker is missing: {log:?}"));

@@ -11,6 +11,7 @@ mod error;
 mod node;
 mod pubsub;
 mod slice;
+pub mod stage;
 mod wake;
 
 pub use bell::{Bell, BellListener};

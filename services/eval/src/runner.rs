@@ -9,6 +9,7 @@ use gmipc_sim::record::{StepRow, TrialResult};
 use gmipc_sim::{Scene, Simulator, TrialStatus};
 use gpu_kernels::Compute;
 use shared_types::config::Config;
+use shared_types::stage::{IpcRole, PerceptionRole, PlannerRole};
 use shared_types::{Mixture, OccupancyHeader, Point2, Stamp, TruthHeader};
 
 /// One trial's record.
@@ -52,12 +53,29 @@ pub fn run_trial_with(
     provider: &mut Provider,
     compute: Compute,
     trial: u64,
+    perturb: impl FnMut(u64, [f64; 2]) -> [f64; 2],
+    on_step: impl FnMut(&Simulator, StepView<'_>),
+) -> Trial {
+    let mut perception = Perception::new(config, compute);
+    let mut planner = Planner::new(config);
+    run_trial_stages(scene, config, &mut perception, provider, &mut planner, trial, perturb, on_step)
+}
+
+/// The trial with any three message stages (the roles of shared_types::stage), called step
+/// for step as their processes would be: a replacement Rust stage is evaluated in-process the
+/// same way as the stock one.
+#[allow(clippy::too_many_arguments)]
+pub fn run_trial_stages(
+    scene: Scene,
+    config: &Config,
+    perception: &mut impl PerceptionRole,
+    provider: &mut impl IpcRole,
+    planner: &mut impl PlannerRole,
+    trial: u64,
     mut perturb: impl FnMut(u64, [f64; 2]) -> [f64; 2],
     mut on_step: impl FnMut(&Simulator, StepView<'_>),
 ) -> Trial {
     let mut sim = Simulator::new(scene.clone(), config, trial);
-    let mut perception = Perception::new(config, compute);
-    let mut planner = Planner::new(config);
     let grid = perception.grid();
     let mut cells = vec![0u8; grid.len()];
     let mut seen = vec![0u8; grid.len()];
@@ -67,12 +85,13 @@ pub fn run_trial_with(
         sim.observe();
         let mut cloud = sim.cloud_header();
         cloud.trace.stamp(Stamp::SimPublish);
-        perception.process(&cloud, sim.cloud(), &mut header, &mut cells);
+        cells.fill(0);
+        perception.perceive(&cloud, sim.cloud(), &mut header, &mut cells);
         let truth_header = sim.truth_header();
-        let truth = provider.kind().needs_truth().then_some((&truth_header, sim.truth_points()));
+        let truth = provider.needs_truth().then_some((&truth_header, sim.truth_points()));
         let started = std::time::Instant::now();
-        let mixture = provider.mixture(&header, &cells, truth);
-        let (command, _) = planner.command(&mixture);
+        let mixture = provider.provide(&header, &cells, truth);
+        let (command, _) = planner.plan(&mixture);
         ctrl_ms.push(started.elapsed().as_secs_f64() * 1e3);
         on_step(
             &sim,

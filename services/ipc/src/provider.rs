@@ -215,6 +215,21 @@ impl Provider {
     }
 }
 
+impl shared_types::stage::IpcRole for Provider {
+    fn needs_truth(&self) -> bool {
+        self.kind.needs_truth()
+    }
+
+    fn provide(
+        &mut self,
+        map: &OccupancyHeader,
+        cells: &[u8],
+        truth: Option<(&TruthHeader, &[Point2])>,
+    ) -> Mixture {
+        self.mixture(map, cells, truth)
+    }
+}
+
 /// Adds the corners of each point's `cell`-sized square, so covering them covers the squares.
 fn add_corners(points: &mut Vec<[f64; 2]>, cell: f64) {
     let h = cell / 2.0;

@@ -277,6 +277,22 @@ impl Perception {
     }
 }
 
+impl shared_types::stage::PerceptionRole for Perception {
+    fn grid(&self) -> GridSpec {
+        self.grid
+    }
+
+    fn perceive(
+        &mut self,
+        cloud: &CloudHeader,
+        points: &[Point],
+        header: &mut OccupancyHeader,
+        cells: &mut [u8],
+    ) -> Vec<String> {
+        self.process(cloud, points, header, cells).notes
+    }
+}
+
 struct PhaseClock(std::time::Instant);
 
 impl PhaseClock {

@@ -278,3 +278,17 @@ fn initial_guess(
     let step = step.min(d / n as f64);
     (1..=n).map(|k| [x0[0] + dx / d * step * k as f64, x0[1] + dy / d * step * k as f64]).collect()
 }
+
+impl shared_types::stage::PlannerRole for Planner {
+    fn plan(&mut self, mixture: &Mixture) -> (Command, Option<String>) {
+        let (command, plan) = self.command(mixture);
+        let note = (plan.status == PlanStatus::Fallback).then(|| {
+            format!("step {}: fallback, braking ({})", mixture.trace.seq, plan.reason.unwrap_or_default())
+        });
+        (command, note)
+    }
+
+    fn hold(&mut self, trace: &Trace) -> Command {
+        Planner::hold(trace)
+    }
+}

@@ -1,48 +1,43 @@
 //! A faulty IPC stage for the fault tests: the EM provider, except that every fifth step's
 //! mixture carries a NaN mean. The planner must reject those and hold the robot.
 
-use std::time::Duration;
-
-use gmipc_bus::{Bus, BusError, Publisher, SliceSubscriber};
+use gmipc_bus::stage::{StageArgs, exit, serve_ipc};
 use gmipc_ipc::{Provider, ProviderKind};
-use shared_types::config::Config;
-use shared_types::services::Topic;
-use shared_types::{Mixture, OccupancyHeader, Stamp};
+use shared_types::stage::IpcRole;
+use shared_types::{Mixture, OccupancyHeader, Point2, TruthHeader};
 
-fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
-    let run_id = value("--run-id").expect("--run-id");
-    let config = value("--config").map(|p| Config::load(p.as_ref()).expect("config")).unwrap_or_default();
-    let mut provider = Provider::new(ProviderKind::Em, &config).expect("em needs no file");
-    let bus = Bus::open(&run_id, "nan-ipc").expect("bus");
-    let mut maps = SliceSubscriber::<OccupancyHeader, u8>::new(
-        &bus,
-        Topic::Occupancy.as_str(),
-        OccupancyHeader::validate_map,
-    )
-    .expect("sub");
-    let mixtures = Publisher::<Mixture>::new(&bus, Topic::Mixture.as_str()).expect("pub");
-    println!("ready");
-    loop {
-        let map = match maps.recv(Duration::from_secs(3600)) {
-            Ok(m) => m,
-            Err(BusError::Terminated) => return,
-            Err(e) => {
-                eprintln!("[nan-ipc] {e}");
-                continue;
-            }
-        };
-        let seq = map.header().trace.seq;
-        mixtures
-            .send_with(|m| {
-                *m = provider.mixture(map.header(), map.items(), None);
-                if seq % 5 == 4 {
-                    m.count = m.count.max(1);
-                    m.components[0].mean[0] = f32::NAN;
-                }
-                m.trace.stamp(Stamp::IpcPublish);
-            })
-            .expect("send");
+struct EveryFifthNan(Provider);
+
+impl IpcRole for EveryFifthNan {
+    fn provide(
+        &mut self,
+        map: &OccupancyHeader,
+        cells: &[u8],
+        truth: Option<(&TruthHeader, &[Point2])>,
+    ) -> Mixture {
+        let mut m = self.0.provide(map, cells, truth);
+        if map.trace.seq % 5 == 4 {
+            m.count = m.count.max(1);
+            m.components[0].mean[0] = f32::NAN;
+        }
+        m
     }
+}
+
+#[derive(clap::Parser)]
+struct Args {
+    #[command(flatten)]
+    stage: StageArgs,
+    /// What `gmipc run` asks for; this stage always serves EM (with its NaNs).
+    #[arg(long)]
+    provider: Option<String>,
+}
+
+fn main() -> std::process::ExitCode {
+    let args = <Args as clap::Parser>::parse();
+    let run = || {
+        let provider = Provider::new(ProviderKind::Em, &args.stage.config()?)?;
+        serve_ipc("nan-ipc", &args.stage, &mut EveryFifthNan(provider))
+    };
+    exit("nan-ipc", run())
 }

@@ -14,6 +14,14 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// A built example of this crate (cargo test builds every example before running the tests).
+#[allow(dead_code)]
+pub fn example(name: &str) -> PathBuf {
+    let path = PathBuf::from(env!("CARGO_BIN_EXE_bus-peer")).with_file_name("examples").join(name);
+    assert!(path.exists(), "{} is not built: run launch/test.sh", path.display());
+    path
+}
+
 pub fn gmipc() -> PathBuf {
     bin("gmipc")
 }

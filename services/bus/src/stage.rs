@@ -1,0 +1,236 @@
+//! What every stage binary shares, and the serve loops of the three message stages. A stage
+//! binary is its arguments, its core and one call:
+//!
+//! ```ignore
+//! #[derive(clap::Parser)]
+//! struct Args { #[command(flatten)] stage: StageArgs }
+//! fn main() -> ExitCode {
+//!     let args = Args::parse();
+//!     exit("planner", args.stage.config().and_then(|c| serve_planner("planner", &args.stage, &mut Planner::new(&c))))
+//! }
+//! ```
+//!
+//! The contract `gmipc run` holds a stage to (launch/pipeline.toml): it gets `--run-id ID
+//! --config FILE`, opens its ports on the bus of that run, prints `ready` once they exist, stamps
+//! the trace on receive (the core does) and on publish (the loop does), and exits cleanly on
+//! SIGTERM.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use shared_types::config::Config;
+use shared_types::services::Topic;
+use shared_types::stage::{IpcRole, PerceptionRole, PlannerRole};
+use shared_types::{
+    CloudHeader, Command, Mixture, OccupancyHeader, Point, Point2, Stamp, TruthHeader, Validate,
+};
+
+use crate::{Bus, BusError, Publisher, ReceivedSlice, SlicePublisher, SliceSubscriber, Subscriber};
+
+/// How long a receive waits before it looks again (a stage sleeps between messages; SIGTERM
+/// is seen within the bus's own check interval).
+const IDLE: Duration = Duration::from_secs(3600);
+
+/// The arguments `gmipc run` gives every stage; flatten them into the binary's clap struct.
+#[derive(clap::Args, Debug, Clone)]
+pub struct StageArgs {
+    /// The run's id: the stage's ports live on the bus of that run.
+    #[arg(long)]
+    pub run_id: String,
+    /// The run's config (TOML); the defaults without it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+impl StageArgs {
+    pub fn config(&self) -> Result<Config, String> {
+        match &self.config {
+            Some(p) => Config::load(p).map_err(|e| e.to_string()),
+            None => Ok(Config::default()),
+        }
+    }
+
+    /// This stage's node on the run's bus.
+    pub fn bus(&self, stage: &str) -> Result<Bus, String> {
+        Bus::open(&self.run_id, stage).map_err(|e| e.to_string())
+    }
+}
+
+/// A stage binary's exit: success, or one line `[name] error: ...` on stderr and status 1.
+pub fn exit(name: &str, result: Result<(), String>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("[{name}] error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Tells `gmipc run` that this stage's ports exist (after any `extra` lines it should read,
+/// such as `adapter NAME (KIND)`).
+pub fn ready(extra: &[String]) -> Result<(), String> {
+    let mut out = std::io::stdout().lock();
+    for line in extra {
+        writeln!(out, "{line}").map_err(|e| e.to_string())?;
+    }
+    writeln!(out, "ready").and_then(|_| out.flush()).map_err(|e| e.to_string())
+}
+
+/// Receives with `recv` and hands each message to `on` until SIGTERM: a timeout waits again, a
+/// rejected message is logged and skipped, any other bus error ends the stage.
+pub fn serve_loop<M>(
+    name: &str,
+    mut recv: impl FnMut(Duration) -> Result<M, BusError>,
+    mut on: impl FnMut(M) -> Result<(), String>,
+) -> Result<(), String> {
+    loop {
+        match recv(IDLE) {
+            Ok(m) => on(m)?,
+            Err(BusError::Timeout { .. }) => continue,
+            Err(BusError::Rejected { topic, error }) => {
+                eprintln!("[{name}] {topic}: message rejected: {error}")
+            }
+            Err(BusError::Terminated) => return Ok(()),
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+}
+
+/// Clouds whose header is sound; the points themselves are the core's to check (bad ones are
+/// dropped there, with a note).
+fn header_only(h: &CloudHeader, items: &[Point]) -> Result<(), shared_types::ValidationError> {
+    h.validate()?;
+    if h.unused as usize > items.len() {
+        return Err(shared_types::ValidationError::new(
+            "unused",
+            format!("{} unused slots in a slice of {}", h.unused, items.len()),
+        ));
+    }
+    Ok(())
+}
+
+/// Serves a perception core: each cloud into the loaned map sample, written in place.
+pub fn serve_perception(
+    name: &str,
+    args: &StageArgs,
+    core: &mut impl PerceptionRole,
+    extra: &[String],
+) -> Result<(), String> {
+    let bus = args.bus(name)?;
+    let cells = core.grid().len();
+    let err = |e: BusError| e.to_string();
+    let mut clouds =
+        SliceSubscriber::<CloudHeader, Point>::new(&bus, Topic::PointCloud.as_str(), header_only)
+            .map_err(err)?;
+    let maps =
+        SlicePublisher::<OccupancyHeader, u8>::new(&bus, Topic::Occupancy.as_str(), cells).map_err(err)?;
+    ready(extra)?;
+    serve_loop(
+        name,
+        |t| clouds.recv(t),
+        |cloud| {
+            let mut notes = Vec::new();
+            maps.send_zeroed(cells, |h, map| {
+                notes = core.perceive(cloud.header(), cloud.header().points(cloud.items()), h, map);
+                h.trace.stamp(Stamp::PerceptionPublish);
+            })
+            .map_err(err)?;
+            for n in notes {
+                eprintln!("[{name}] step {}: {n}", cloud.header().trace.seq);
+            }
+            Ok(())
+        },
+    )
+}
+
+/// Serves a mixture provider: each map (with its step's truth, for a provider that wants it)
+/// into one mixture.
+pub fn serve_ipc(name: &str, args: &StageArgs, core: &mut impl IpcRole) -> Result<(), String> {
+    let bus = args.bus(name)?;
+    let err = |e: BusError| e.to_string();
+    let mut maps = SliceSubscriber::<OccupancyHeader, u8>::new(
+        &bus,
+        Topic::Occupancy.as_str(),
+        OccupancyHeader::validate_map,
+    )
+    .map_err(err)?;
+    let mut truths = match core.needs_truth() {
+        true => Some(
+            SliceSubscriber::<TruthHeader, Point2>::new(
+                &bus,
+                Topic::Truth.as_str(),
+                TruthHeader::validate_truth,
+            )
+            .map_err(err)?,
+        ),
+        false => None,
+    };
+    let mixtures = Publisher::<Mixture>::new(&bus, Topic::Mixture.as_str()).map_err(err)?;
+    ready(&[])?;
+    let mut truth: Option<ReceivedSlice<TruthHeader, Point2>> = None;
+    serve_loop(
+        name,
+        |t| maps.recv(t),
+        |map| {
+            let seq = map.header().trace.seq;
+            if let Some(sub) = truths.as_mut() {
+                // The sim publishes a step's truth with its cloud: it is here by now, or about to be.
+                while truth.as_ref().is_none_or(|t| t.header().trace.seq < seq) {
+                    match sub.recv(Duration::from_secs(5)) {
+                        Ok(t) => truth = Some(t),
+                        Err(BusError::Terminated) => return Ok(()),
+                        Err(e) => {
+                            eprintln!("[{name}] no truth for step {seq}: {e}");
+                            break;
+                        }
+                    }
+                }
+            }
+            let t = truth.as_ref().filter(|t| t.header().trace.seq == seq).map(|t| (t.header(), t.items()));
+            mixtures
+                .send_with(|m| {
+                    *m = core.provide(map.header(), map.items(), t);
+                    m.trace.stamp(Stamp::IpcPublish);
+                })
+                .map_err(err)
+        },
+    )
+}
+
+/// Serves a planner: each mixture into one command; a mixture that fails validation gets the
+/// core's hold command (the robot stands still), never a guess.
+pub fn serve_planner(name: &str, args: &StageArgs, core: &mut impl PlannerRole) -> Result<(), String> {
+    let bus = args.bus(name)?;
+    let err = |e: BusError| e.to_string();
+    let mut mixtures = Subscriber::<Mixture>::new(&bus, Topic::Mixture.as_str()).map_err(err)?;
+    let commands = Publisher::<Command>::new(&bus, Topic::Command.as_str()).map_err(err)?;
+    ready(&[])?;
+    serve_loop(
+        name,
+        |t| mixtures.recv_any(t),
+        |(mixture, verdict)| {
+            let command = match verdict {
+                Some(error) => {
+                    eprintln!("[{name}] step {}: mixture rejected ({error}): holding", mixture.trace.seq);
+                    core.hold(&mixture.trace)
+                }
+                None => {
+                    let (command, note) = core.plan(&mixture);
+                    if let Some(n) = note {
+                        eprintln!("[{name}] {n}");
+                    }
+                    command
+                }
+            };
+            commands
+                .send_with(|c| {
+                    *c = command;
+                    c.trace.stamp(Stamp::PlannerPublish);
+                })
+                .map_err(err)
+        },
+    )
+}
