@@ -1,5 +1,6 @@
-//! The three message stages as roles: what a core does with one input message. The stock cores
-//! (`Perception`, `Provider`, `Planner`) implement them; so can a replacement. `gmipc_bus::stage`
+//! The stages as roles: what a core does with one input message (and the sim's side of the
+//! loop). The stock cores (`Perception`, `Provider`, `Planner`, `gmipc_sim::RecordedSim`)
+//! implement them; so can a replacement. `gmipc_bus::stage`
 //! serves any of them on the bus, and the in-process trial runner (gmipc_eval::runner) drives
 //! any of them without one, so a swapped Rust stage runs the same either way.
 
@@ -48,4 +49,20 @@ pub trait PlannerRole {
         trace.stamp(Stamp::PlannerReceive);
         Command { trace, status: PlanStatus::Hold as u32, ..Default::default() }
     }
+}
+
+/// The simulator's side of the loop. `gmipc_bus::stage::serve_sim` owns the bus, the clock and
+/// the wait for each step's command; the core owns the world and its record.
+pub trait SimRole {
+    /// Whether the trial goes on.
+    fn running(&self) -> bool;
+    /// The step about to be observed.
+    fn seq(&self) -> u64;
+    /// Ray-casts this step's cloud, each return into `push` (false: the slice is full), and
+    /// returns the cloud's header (trace, robot state, camera; `unused` is the loop's to set).
+    fn observe(&mut self, push: &mut dyn FnMut(Point) -> bool) -> CloudHeader;
+    /// This step's ground truth (V_t of the obstacles in view).
+    fn truth(&self) -> (TruthHeader, &[Point2]);
+    /// Applies this step's command, or holds still when none came in time (`None`).
+    fn apply(&mut self, command: Option<Command>);
 }

@@ -1,4 +1,4 @@
-//! What every stage binary shares, and the serve loops of the three message stages. A stage
+//! What every stage binary shares, the serve loops of the three message stages, and the sim's. A stage
 //! binary is its arguments, its core and one call:
 //!
 //! ```ignore
@@ -18,11 +18,12 @@
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use shared_types::config::Config;
+use shared_types::limits::MAX_TRUTH_POINTS;
 use shared_types::services::Topic;
-use shared_types::stage::{IpcRole, PerceptionRole, PlannerRole};
+use shared_types::stage::{IpcRole, PerceptionRole, PlannerRole, SimRole};
 use shared_types::{
     CloudHeader, Command, Mixture, OccupancyHeader, Point, Point2, Stamp, TruthHeader, Validate,
 };
@@ -233,4 +234,102 @@ pub fn serve_planner(name: &str, args: &StageArgs, core: &mut impl PlannerRole) 
                 .map_err(err)
         },
     )
+}
+
+/// How the sim steps: in lockstep (each step waits up to `deadline` for its command) or in real
+/// time (each step lasts `dt` of wall clock; a command that is not back by then is missed).
+#[derive(Debug, Clone, Copy)]
+pub struct Clock {
+    pub realtime: bool,
+    pub dt: Duration,
+    pub deadline: Duration,
+}
+
+impl Clock {
+    /// The run config's step (`run.dt`) and lockstep deadline (`run.stage_deadline_ms`).
+    pub fn of(run: &shared_types::config::RunConfig, realtime: bool) -> Self {
+        Self {
+            realtime,
+            dt: Duration::from_secs_f64(run.dt),
+            deadline: Duration::from_millis(run.stage_deadline_ms),
+        }
+    }
+}
+
+/// How a trial served by `serve_sim` ended.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimEnd {
+    /// SIGTERM (or SIGINT) came before the trial ended: the last step got no command.
+    pub interrupted: bool,
+    /// Steps without a command in time (the robot held still).
+    pub missed: u64,
+}
+
+/// Serves a simulator: each step's cloud (ray-cast straight into the loaned slice, the slots
+/// past the last return marked unused) and truth out, that step's command back in; older
+/// commands (late answers to held steps) are dropped.
+pub fn serve_sim(
+    name: &str,
+    args: &StageArgs,
+    core: &mut impl SimRole,
+    cloud_slots: usize,
+    clock: Clock,
+) -> Result<SimEnd, String> {
+    let bus = args.bus(name)?;
+    let err = |e: BusError| e.to_string();
+    let clouds = SlicePublisher::<CloudHeader, Point>::new(&bus, Topic::PointCloud.as_str(), cloud_slots)
+        .map_err(err)?;
+    let truths = SlicePublisher::<TruthHeader, Point2>::new(&bus, Topic::Truth.as_str(), MAX_TRUTH_POINTS)
+        .map_err(err)?;
+    let mut commands = Subscriber::<Command>::new(&bus, Topic::Command.as_str()).map_err(err)?;
+    ready(&[])?;
+    let mut end = SimEnd::default();
+    let mut tick = Instant::now();
+    while core.running() && !end.interrupted {
+        let seq = core.seq();
+        let slots = clouds.max_len();
+        clouds
+            .send_in_place(slots, |h, points| {
+                *h = core.observe(&mut |p| points.push(p));
+                h.unused = (slots - points.written()) as u32;
+                h.trace.stamp(Stamp::SimPublish);
+            })
+            .map_err(err)?;
+        let (truth, points) = core.truth();
+        truths.send_from_slice(|h| *h = truth, points).map_err(err)?;
+        let until = if clock.realtime { tick + clock.dt } else { Instant::now() + clock.deadline };
+        let command = loop {
+            match commands.recv(until.saturating_duration_since(Instant::now())) {
+                Ok(c) if c.trace.seq == seq => {
+                    let mut c = *c;
+                    c.trace.stamp(Stamp::SimReceive);
+                    break Some(c);
+                }
+                Ok(c) if c.trace.seq < seq => continue,
+                Ok(c) => eprintln!("[{name}] command for step {} while at step {seq}: ignored", c.trace.seq),
+                Err(BusError::Timeout { .. }) => break None,
+                Err(BusError::Rejected { error, .. }) => eprintln!("[{name}] command rejected: {error}"),
+                // Stopped by the launcher (a stage died, or Ctrl-C): this step got no command.
+                Err(BusError::Terminated) => {
+                    end.interrupted = true;
+                    break None;
+                }
+                Err(e) => return Err(e.to_string()),
+            }
+            if Instant::now() >= until {
+                break None;
+            }
+        };
+        if command.is_none() && !end.interrupted {
+            end.missed += 1;
+            let waited = if clock.realtime { clock.dt } else { clock.deadline };
+            eprintln!("[{name}] no command for step {seq} within {} ms: holding still", waited.as_millis());
+        }
+        core.apply(command);
+        if clock.realtime {
+            tick += clock.dt;
+            std::thread::sleep(tick.saturating_duration_since(Instant::now()));
+        }
+    }
+    Ok(end)
 }

@@ -15,6 +15,7 @@ pub mod truth;
 pub use camera::{DepthCamera, Frame};
 pub use furniture::{FurnitureKind, Obstacle};
 pub use geometry::{Box3, Rect2};
+pub use record::RecordedSim;
 pub use robot::Robot;
 pub use scene::{Scenario, Scene};
 pub use simulator::{Simulator, TrialStatus};

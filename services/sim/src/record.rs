@@ -3,9 +3,10 @@
 //! compared byte for byte.
 
 use serde::{Deserialize, Serialize};
-use shared_types::{Command, PlanStatus, Stamp, Trace};
+use shared_types::{CloudHeader, Command, PlanStatus, Point, Point2, Stamp, Trace, TruthHeader};
 
-use crate::simulator::TrialStatus;
+use crate::scene::Scene;
+use crate::simulator::{Simulator, TrialStatus};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepRow {
@@ -122,4 +123,73 @@ impl TrialResult {
 /// A command for a step whose real one never came: hold still.
 pub fn missed_command(seq: u64, trial: u64) -> Command {
     Command { trace: Trace::new(seq, trial), status: PlanStatus::Hold as u32, ..Default::default() }
+}
+
+/// A simulator that records every step as the sim stage writes it (steps.csv, sim.json): the
+/// sim's core in its role (shared_types::stage::SimRole).
+pub struct RecordedSim {
+    pub sim: Simulator,
+    pub rows: Vec<StepRow>,
+    trial: u64,
+}
+
+impl RecordedSim {
+    pub fn new(sim: Simulator, trial: u64) -> Self {
+        Self { sim, rows: Vec::new(), trial }
+    }
+
+    /// The trial's outcome so far, `interrupted` when the launcher stopped it.
+    pub fn result(&self, scene: &Scene, interrupted: bool) -> TrialResult {
+        let s = &self.sim;
+        let mut r = TrialResult::new(scene, s.status(), &self.rows, s.path_length(), s.robot().position);
+        if interrupted {
+            r.status = "interrupted".into();
+        }
+        r
+    }
+
+    /// Writes steps.csv and sim.json (the outcome) into `dir`, each whole or not at all.
+    pub fn write(&self, dir: &std::path::Path, result: &TrialResult) -> Result<(), String> {
+        let json = serde_json::to_string_pretty(result).map_err(|e| e.to_string())?;
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        for (name, bytes) in
+            [("steps.csv", steps_csv(&self.rows).into_bytes()), ("sim.json", json.into_bytes())]
+        {
+            let path = dir.join(name);
+            shared_types::files::atomic_write(&path, &bytes)
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        }
+        Ok(())
+    }
+}
+
+impl shared_types::stage::SimRole for RecordedSim {
+    fn running(&self) -> bool {
+        self.sim.status() == TrialStatus::Running
+    }
+
+    fn seq(&self) -> u64 {
+        self.sim.step()
+    }
+
+    fn observe(&mut self, push: &mut dyn FnMut(Point) -> bool) -> CloudHeader {
+        self.sim.observe_with(|p| {
+            push(p);
+        });
+        self.sim.cloud_header()
+    }
+
+    fn truth(&self) -> (TruthHeader, &[Point2]) {
+        (self.sim.truth_header(), self.sim.truth_points())
+    }
+
+    fn apply(&mut self, command: Option<Command>) {
+        let seq = self.sim.step();
+        let robot = self.sim.robot();
+        let (position, heading) = (robot.position, robot.heading);
+        let missed = command.is_none();
+        let command = command.unwrap_or_else(|| missed_command(seq, self.trial));
+        self.rows.push(StepRow { seq, position, heading, command, missed });
+        self.sim.apply([command.velocity[0] as f64, command.velocity[1] as f64]);
+    }
 }
