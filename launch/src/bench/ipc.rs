@@ -89,7 +89,7 @@ pub fn ipc(a: IpcArgs) -> Result<(), Failure> {
     );
     let doc = json!({ "bench": "ipc", "quick": a.quick, "model": a.model, "scenario": a.scenario.to_string(),
         "seed": a.seed, "maps": maps.len(), "runs": runs, "mean_components": mean_served,
-        "ms_per_map": { "p50": p50, "p90": p90, "p99": p99, "max": max } });
+        "ms_per_map": crate::bench::quantiles_json([p50, p90, p99, max]) });
     let chart = gmipc_eval::charts::grouped_bars(
         "MIXTURE PROVIDER MS PER MAP",
         &QUANTILES,

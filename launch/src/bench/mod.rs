@@ -11,6 +11,7 @@ use std::time::Instant;
 
 use gmipc_eval::Canvas;
 use gmipc_eval::charts::{Scale, grouped_bars};
+use gmipc_eval::report::Quantiles;
 use gmipc_eval::write::write_json;
 use gmipc_sim::{DepthCamera, Frame, Scenario, Scene, rng_for};
 use serde_json::{Value, json};
@@ -124,11 +125,15 @@ pub struct CameraArgs {
     out: PathBuf,
 }
 
-/// (p50, p90, p99, max) of `samples`, which it sorts.
+/// (p50, p90, p99, max) of `samples` (gmipc_eval::report::Quantiles); NaN for none.
 pub fn percentiles(samples: &mut [f64]) -> [f64; 4] {
-    samples.sort_by(f64::total_cmp);
-    let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
-    [at(0.5), at(0.9), at(0.99), samples[samples.len() - 1]]
+    Quantiles::of(samples).map_or([f64::NAN; 4], |q| q.array())
+}
+
+/// The JSON of (p50, p90, p99, max) as written by `percentiles`.
+pub fn quantiles_json(q: [f64; 4]) -> Value {
+    let [p50, p90, p99, max] = q;
+    serde_json::to_value(Quantiles { p50, p90, p99, max }).unwrap_or(Value::Null)
 }
 
 /// Writes DIR/NAME.json and DIR/NAME.png (both atomically) and says so.
@@ -201,7 +206,7 @@ fn camera(mut args: CameraArgs) -> Result<(), Failure> {
     println!("  real-time budget at 10 Hz: 100 ms; p99 uses {:.1} % of it", p99);
     let doc = json!({
         "bench": "camera", "quick": args.quick, "width": w, "height": h, "scenario": args.scenario.as_str(),
-        "frames": args.frames, "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max },
+        "frames": args.frames, "ms_per_frame": quantiles_json([p50, p90, p99, max]),
         "mean_returns": points as f64 / args.frames as f64,
     });
     let chart = grouped_bars(
@@ -273,7 +278,7 @@ fn planner(mut args: PlannerArgs) -> Result<(), Failure> {
             "  {count:>8} {steps:>7} {p50:>9.3} {p90:>9.3} {p99:>9.3} {max:>9.3} {fallbacks:>9} {reached:>5}/{}",
             args.runs
         );
-        rows.push(json!({ "ellipses": count, "steps": steps, "ms": { "p50": p50, "p90": p90, "p99": p99, "max": max },
+        rows.push(json!({ "ellipses": count, "steps": steps, "ms": quantiles_json([p50, p90, p99, max]),
             "fallback_steps": fallbacks, "reached": reached, "runs": args.runs }));
         groups.push(quantile_group(&format!("K = {count}"), [p50, p90, p99, max]));
     }
@@ -333,7 +338,7 @@ fn replay_row(
     groups.push(quantile_group(&format!("replay, M = {m}"), [p50, p90, p99, max]));
     Ok(Some(json!({ "ellipses": m, "replay": args.replay, "scenario": args.replay_scenario.to_string(),
         "seed": args.replay_seed, "memory_steps": config.planner.memory_steps, "steps": steps,
-        "ms": { "p50": p50, "p90": p90, "p99": p99, "max": max }, "fallback_steps": fallbacks, "runs": args.runs,
+        "ms": quantiles_json([p50, p90, p99, max]), "fallback_steps": fallbacks, "runs": args.runs,
         "barriers": { "p50": b50, "max": bmax }, "solver_iterations": { "p50": i50, "p99": i99 },
         "split_ms": { "guide": { "p50": split[0][0], "p99": split[0][2] },
             "linearise": { "p50": split[1][0], "p99": split[1][2] },
@@ -379,7 +384,7 @@ fn perception(mut args: PerceptionArgs) -> Result<(), Failure> {
     println!("  ms per frame: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}");
     let doc = json!({ "bench": "perception", "quick": args.quick, "scenario": args.scenario.as_str(),
         "frames": args.frames, "adapter": adapter.name, "adapter_kind": adapter.kind.as_str(),
-        "ms_per_frame": { "p50": p50, "p90": p90, "p99": p99, "max": max } });
+        "ms_per_frame": quantiles_json([p50, p90, p99, max]) });
     let chart = grouped_bars(
         "PERCEPTION MS PER FRAME",
         &QUANTILES,
@@ -485,8 +490,8 @@ fn train_bench(mut args: TrainBenchArgs) -> Result<(), Failure> {
     println!("  inference, one map: p50 {i50:.3} ms, p90 {i90:.3} ms, p99 {i99:.3} ms");
     let doc = json!({ "bench": "train", "quick": args.quick, "backend": args.backend,
         "components": args.components, "batch": opts.batch, "steps": args.steps,
-        "train_step_ms": { "p50": p50, "p90": p90, "p99": p99, "max": pmax }, "samples_per_s": samples,
-        "inference_ms": { "p50": i50, "p90": i90, "p99": i99, "max": imax } });
+        "train_step_ms": quantiles_json([p50, p90, p99, pmax]), "samples_per_s": samples,
+        "inference_ms": quantiles_json([i50, i90, i99, imax]) });
     let chart = grouped_bars(
         &format!("GM-IPC NETWORK ON {}, MS", args.backend.to_uppercase()),
         &QUANTILES,

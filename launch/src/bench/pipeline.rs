@@ -88,7 +88,7 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
         // A figure no run reported (the sim's own time in real time) prints as "-".
         let cell = |v: f64| if v.is_finite() { format!("{v:>8.3}") } else { format!("{:>8}", "-") };
         println!("{:<34} {} {} {} {}", key, cell(q[0]), cell(q[1]), cell(q[2]), cell(q[3]));
-        table.insert(key.clone(), json!({ "p50": q[0], "p90": q[1], "p99": q[2], "max": q[3] }));
+        table.insert(key.clone(), crate::bench::quantiles_json([q[0], q[1], q[2], q[3]]));
         let short =
             key.replace("end_to_end", "end to end").replace("perception", "perc").replace("planner", "plan");
         groups.push((short.replace("_to_", ">"), vec![Some(q[0]), Some(q[2])]));

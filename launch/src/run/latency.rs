@@ -1,6 +1,6 @@
 //! Latency from the Trace stamps in steps.csv: per-stage compute and per-hop transport.
 
-use serde_json::{Value, json};
+use serde_json::Value;
 use shared_types::Stamp;
 
 use crate::bench::percentiles;
@@ -66,13 +66,9 @@ pub fn table(stamps: &[Stamps], sim_compute: bool) -> Vec<Row> {
     ]
 }
 
+/// p50 / p90 / p99 / max of `values` as JSON; null for none.
 pub fn stats(values: &[f64]) -> Value {
-    if values.is_empty() {
-        return Value::Null;
-    }
-    let mut v = values.to_vec();
-    let [p50, p90, p99, max] = percentiles(&mut v);
-    json!({ "p50": p50, "p90": p90, "p99": p99, "max": max })
+    serde_json::to_value(gmipc_eval::report::Quantiles::of(values)).unwrap_or(Value::Null)
 }
 
 pub fn print(rows: &[Row]) {

@@ -11,6 +11,7 @@ mod font;
 pub mod metrics;
 pub mod plots;
 pub mod recalibrate;
+pub mod report;
 pub mod runner;
 pub mod write;
 
