@@ -66,7 +66,8 @@ fn a_model_file_is_served_by_the_ipc_stage() {
     assert!(summary["ipc"].as_str().unwrap().ends_with("untrained.safetensors"), "{summary}");
     assert!(summary["steps"].as_u64().unwrap() > 20, "{summary}");
     let csv = std::fs::read_to_string(out.join("steps.csv")).unwrap();
-    let with_barriers = csv.lines().skip(1).filter(|l| l.split(',').nth(6).is_some_and(|c| c != "0")).count();
+    let steps = gmipc_sim::record::read_steps_csv(&csv).unwrap();
+    let with_barriers = steps.iter().filter(|s| s.components > 0).count();
     assert!(with_barriers > 0, "the network's components reached the planner");
 }
 

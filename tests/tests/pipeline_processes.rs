@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use gmipc_eval::runner::run_trial;
 use gmipc_ipc::{Provider, ProviderKind};
-use gmipc_sim::record::{TRAJECTORY_COLUMNS, steps_csv};
+use gmipc_sim::record::{TRAJECTORY_COLUMNS, read_steps_csv, steps_csv};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
 use shared_types::config::{ComputePolicy, Config};
@@ -144,14 +144,12 @@ fn a_mixture_with_nan_is_rejected_and_the_robot_holds() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(out.join("steps.csv")).unwrap();
-    for line in csv.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let seq: u64 = f[0].parse().unwrap();
-        if seq % 5 == 4 {
-            assert_eq!(f[8], "hold", "step {seq}: {line}");
-            assert_eq!((f[4], f[5]), ("0.0", "0.0"), "step {seq} must not move");
+    for s in read_steps_csv(&csv).unwrap() {
+        if s.seq % 5 == 4 {
+            assert_eq!(s.status, "hold", "{s:?}");
+            assert_eq!(s.velocity, [0.0, 0.0], "step {} must not move", s.seq);
         } else {
-            assert_ne!(f[8], "hold", "step {seq}: {line}");
+            assert_ne!(s.status, "hold", "{s:?}");
         }
     }
     let log = std::fs::read_to_string(out.join("logs/planner.log")).unwrap();
@@ -208,10 +206,9 @@ fn a_stage_killed_during_a_realtime_run_is_named_the_robot_holds_and_the_next_ru
 
     // The sim wrote what it had: the step in flight got no command and the robot held.
     let csv = std::fs::read_to_string(out.join("steps.csv")).expect("steps.csv written on shutdown");
-    let last = csv.lines().last().unwrap();
-    let f: Vec<&str> = last.split(',').collect();
-    assert_eq!(f[8], "missed", "{last}");
-    assert_eq!((f[4], f[5]), ("0.0", "0.0"));
+    let last = read_steps_csv(&csv).unwrap().pop().unwrap();
+    assert_eq!(last.status, "missed", "{last:?}");
+    assert_eq!(last.velocity, [0.0, 0.0]);
     let sim: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("sim.json")).unwrap()).unwrap();
     assert_eq!(sim["status"], "interrupted");

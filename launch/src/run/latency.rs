@@ -8,22 +8,8 @@ use crate::bench::percentiles;
 /// One row's stamps (ns, 0 = missing), in `Stamp` order.
 pub type Stamps = [u64; Stamp::COUNT];
 
-pub fn parse_stamps(csv: &str) -> Vec<Stamps> {
-    let mut lines = csv.lines();
-    let Some(header) = lines.next() else { return Vec::new() };
-    let cols: Vec<&str> = header.split(',').collect();
-    let idx: Vec<Option<usize>> =
-        Stamp::ALL.iter().map(|s| cols.iter().position(|c| *c == format!("t_{}_ns", s.name()))).collect();
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let mut s = [0u64; Stamp::COUNT];
-            for (k, i) in idx.iter().enumerate() {
-                s[k] = i.and_then(|i| f.get(i)).and_then(|v| v.parse().ok()).unwrap_or(0);
-            }
-            s
-        })
-        .collect()
+pub fn parse_stamps(steps: &[gmipc_sim::record::CsvStep]) -> Vec<Stamps> {
+    steps.iter().map(|s| s.stamps_ns).collect()
 }
 
 fn span(s: &Stamps, a: Stamp, b: Stamp) -> Option<f64> {

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use gmipc_eval::canvas::Canvas;
 use gmipc_eval::plots::{step_plot, trajectory_plot};
 use gmipc_eval::write::{atomic_write, write_json};
-use gmipc_sim::record::TrialResult;
+use gmipc_sim::record::{CsvStep, TrialResult, read_steps_csv};
 use serde_json::json;
 
 use crate::Failure;
@@ -90,8 +90,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
     s.stop.store(true, Ordering::Relaxed);
     let recording = s.recorder.and_then(|r| r.join().ok()).unwrap_or_default();
     outcome?;
-    let (result, csv, table) = summarise(&args, &p, &run_id, &s.adapter, began)?;
-    draw(&args, &p, &result, &csv, &recording)?;
+    let (result, steps, table) = summarise(&args, &p, &run_id, &s.adapter, began)?;
+    draw(&args, &p, &result, &steps, &recording)?;
     println!(
         "{}: {} steps, path {:.2} m (efficiency {}), {} fallback steps, {} missed commands",
         result.status,
@@ -274,7 +274,7 @@ fn summarise(
     run_id: &str,
     adapter: &str,
     began: Instant,
-) -> Result<(TrialResult, String, Vec<latency::Row>), Failure> {
+) -> Result<(TrialResult, Vec<CsvStep>, Vec<latency::Row>), Failure> {
     let steps_path = args.out.join("steps.csv");
     let csv = std::fs::read_to_string(&steps_path)
         .map_err(|e| Failure::runtime(format!("the sim wrote no {}: {e}", steps_path.display())))?;
@@ -283,7 +283,8 @@ fn summarise(
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok())
         .ok_or_else(|| Failure::runtime(format!("the sim wrote no readable {}", sim_path.display())))?;
-    let stamps = latency::parse_stamps(&csv);
+    let steps = read_steps_csv(&csv).map_err(Failure::runtime)?;
+    let stamps = latency::parse_stamps(&steps);
     let table = latency::table(&stamps, !args.realtime);
     let stat = |name: &str| {
         table.iter().find(|r| r.name == name).map(|r| latency::stats(&r.values)).unwrap_or_default()
@@ -316,7 +317,7 @@ fn summarise(
     });
     let summary_path = args.out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io(&summary_path))?;
-    Ok((result, csv, table))
+    Ok((result, steps, table))
 }
 
 /// trajectory.png and snapshots.png.
@@ -324,17 +325,10 @@ fn draw(
     args: &Args,
     p: &Prepared,
     result: &TrialResult,
-    csv: &str,
+    steps: &[CsvStep],
     recording: &recorder::Recording,
 ) -> Result<(), Failure> {
-    let mut path: Vec<[f64; 2]> = csv
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            Some([f.get(1)?.parse().ok()?, f.get(2)?.parse().ok()?])
-        })
-        .collect();
+    let mut path: Vec<[f64; 2]> = steps.iter().map(|s| s.position).collect();
     path.push(result.final_position);
     let scene = &p.scene;
     let title = format!(
@@ -358,8 +352,8 @@ fn draw(
     .save(&png)
     .map_err(Failure::runtime)?;
     if let Some(grid) = recording.grid.as_ref() {
-        let steps = snapshot_steps(recording, SNAPSHOTS);
-        let parts: Vec<_> = steps
+        let shots = snapshot_steps(recording, SNAPSHOTS);
+        let parts: Vec<_> = shots
             .iter()
             .map(|&(mix, map)| {
                 let m = &recording.mixtures[mix];

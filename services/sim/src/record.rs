@@ -76,6 +76,67 @@ pub fn steps_csv(rows: &[StepRow]) -> String {
     s
 }
 
+/// One row of steps.csv read back: the launcher and the tests read the file through this, never
+/// by column position.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CsvStep {
+    pub seq: u64,
+    pub position: [f64; 2],
+    pub heading: f64,
+    pub velocity: [f32; 2],
+    pub components: u32,
+    pub gamma: f32,
+    /// solved, relaxed, fallback, hold, missed (`StepRow::status_name`).
+    pub status: String,
+    pub qp_iterations: u32,
+    pub solve_ns: u64,
+    pub solver_iterations: u32,
+    /// The trace stamps in `Stamp::ALL` order (0: not stamped).
+    pub stamps_ns: [u64; Stamp::COUNT],
+}
+
+/// The rows of a steps.csv as `steps_csv` writes it; an error names the line and the column.
+pub fn read_steps_csv(text: &str) -> Result<Vec<CsvStep>, String> {
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if format!("{h}\n") == csv_header() => {}
+        Some((_, h)) => {
+            return Err(format!("steps.csv: line 1 is not the header this version writes: {h:?}"));
+        }
+        None => return Err("steps.csv is empty".into()),
+    }
+    lines
+        .map(|(n, line)| {
+            let f: Vec<&str> = line.split(',').collect();
+            let at = |i: usize, name: &str| {
+                f.get(i).copied().ok_or(format!("steps.csv line {}: no {name}", n + 1))
+            };
+            macro_rules! num {
+                ($i:expr, $name:expr) => {
+                    at($i, $name)?.parse().map_err(|e| format!("steps.csv line {}: {}: {e}", n + 1, $name))?
+                };
+            }
+            let mut stamps_ns = [0u64; Stamp::COUNT];
+            for (k, s) in stamps_ns.iter_mut().enumerate() {
+                *s = num!(12 + k, "a stamp");
+            }
+            Ok(CsvStep {
+                seq: num!(0, "seq"),
+                position: [num!(1, "x"), num!(2, "y")],
+                heading: num!(3, "heading"),
+                velocity: [num!(4, "ux"), num!(5, "uy")],
+                components: num!(6, "components"),
+                gamma: num!(7, "gamma"),
+                status: at(8, "status")?.to_owned(),
+                qp_iterations: num!(9, "qp_iterations"),
+                solve_ns: num!(10, "solve_ns"),
+                solver_iterations: num!(11, "solver_iterations"),
+                stamps_ns,
+            })
+        })
+        .collect()
+}
+
 /// The trial's outcome, as the sim stage writes it to `sim.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialResult {
@@ -191,5 +252,50 @@ impl shared_types::stage::SimRole for RecordedSim {
         let command = command.unwrap_or_else(|| missed_command(seq, self.trial));
         self.rows.push(StepRow { seq, position, heading, command, missed });
         self.sim.apply([command.velocity[0] as f64, command.velocity[1] as f64]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_csv_reads_back_row_for_row() {
+        let mut trace = Trace::new(7, 3);
+        trace.stamp(Stamp::SimPublish);
+        let command = Command {
+            trace,
+            velocity: [0.25, -0.125],
+            gamma: 0.4,
+            status: PlanStatus::Relaxed as u32,
+            active_components: 2,
+            qp_iterations: 1,
+            solve_ns: 812_000,
+            solver_iterations: 13,
+            ..Default::default()
+        };
+        let rows = [
+            StepRow { seq: 7, position: [1.5, -2.0], heading: 0.1, command, missed: false },
+            StepRow {
+                seq: 8,
+                position: [1.6, -1.9],
+                heading: 0.2,
+                command: missed_command(8, 3),
+                missed: true,
+            },
+        ];
+        let back = read_steps_csv(&steps_csv(&rows)).unwrap();
+        assert_eq!(back.len(), 2);
+        let (a, b) = (&back[0], &back[1]);
+        assert_eq!((a.seq, a.position, a.heading, a.velocity), (7, [1.5, -2.0], 0.1, [0.25, -0.125]));
+        assert_eq!((a.components, a.gamma, a.status.as_str()), (2, 0.4, "relaxed"));
+        assert_eq!((a.qp_iterations, a.solve_ns, a.solver_iterations), (1, 812_000, 13));
+        assert_eq!(a.stamps_ns, command.trace.stamps_ns);
+        assert_eq!((b.status.as_str(), b.velocity), ("missed", [0.0, 0.0]));
+        // A cut line or a foreign header is an error naming where.
+        let mut text = steps_csv(&rows);
+        text.truncate(text.len() - 30);
+        assert!(read_steps_csv(&text).unwrap_err().contains("line 3"), "{:?}", read_steps_csv(&text));
+        assert!(read_steps_csv("seq,x\n1,2\n").unwrap_err().contains("header"));
     }
 }
