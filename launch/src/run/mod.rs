@@ -336,7 +336,7 @@ fn draw(
         scene.scenario.to_uppercase(),
         scene.seed,
         p.provider.to_uppercase(),
-        result.status.to_uppercase()
+        result.status.to_string().to_uppercase()
     );
     let png = args.out.join("trajectory.png");
     trajectory_plot(

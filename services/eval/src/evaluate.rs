@@ -231,7 +231,7 @@ impl ValidityAcc {
                 2
             }] += 1;
         }
-        self.outcomes.push(trial.result.status.clone());
+        self.outcomes.push(trial.result.status.to_string());
         Ok(())
     }
 

@@ -137,12 +137,48 @@ pub fn read_steps_csv(text: &str) -> Result<Vec<CsvStep>, String> {
         .collect()
 }
 
+/// How a trial ended, as sim.json, summary.json and validity.json write it ("reached",
+/// "collided", "timedout", "interrupted"; "running" for a trial still going).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    Running,
+    Reached,
+    Collided,
+    TimedOut,
+    /// Stopped by the launcher before it ended (a stage died, or Ctrl-C).
+    Interrupted,
+}
+
+impl From<TrialStatus> for Outcome {
+    fn from(s: TrialStatus) -> Self {
+        match s {
+            TrialStatus::Running => Outcome::Running,
+            TrialStatus::Reached => Outcome::Reached,
+            TrialStatus::Collided => Outcome::Collided,
+            TrialStatus::TimedOut => Outcome::TimedOut,
+        }
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Outcome::Running => "running",
+            Outcome::Reached => "reached",
+            Outcome::Collided => "collided",
+            Outcome::TimedOut => "timedout",
+            Outcome::Interrupted => "interrupted",
+        })
+    }
+}
+
 /// The trial's outcome, as the sim stage writes it to `sim.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialResult {
     pub scenario: String,
     pub seed: u64,
-    pub status: String,
+    pub status: Outcome,
     pub success: bool,
     pub collided: bool,
     pub steps: u64,
@@ -167,7 +203,7 @@ impl TrialResult {
         Self {
             scenario: scene.scenario.clone(),
             seed: scene.seed,
-            status: format!("{status:?}").to_lowercase(),
+            status: status.into(),
             success: status == TrialStatus::Reached,
             collided: status == TrialStatus::Collided,
             steps: rows.len() as u64,
@@ -204,7 +240,7 @@ impl RecordedSim {
         let s = &self.sim;
         let mut r = TrialResult::new(scene, s.status(), &self.rows, s.path_length(), s.robot().position);
         if interrupted {
-            r.status = "interrupted".into();
+            r.status = Outcome::Interrupted;
         }
         r
     }
@@ -258,6 +294,21 @@ impl shared_types::stage::SimRole for RecordedSim {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn outcomes_are_written_as_before_and_read_back() {
+        for (o, text) in [
+            (Outcome::Reached, "reached"),
+            (Outcome::Collided, "collided"),
+            (Outcome::TimedOut, "timedout"),
+            (Outcome::Interrupted, "interrupted"),
+        ] {
+            assert_eq!(serde_json::to_string(&o).unwrap(), format!("\"{text}\""));
+            assert_eq!(o.to_string(), text);
+            assert_eq!(serde_json::from_str::<Outcome>(&format!("\"{text}\"")).unwrap(), o);
+        }
+        assert_eq!(Outcome::from(TrialStatus::TimedOut), Outcome::TimedOut);
+    }
 
     #[test]
     fn steps_csv_reads_back_row_for_row() {
