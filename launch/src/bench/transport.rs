@@ -112,6 +112,13 @@ pub fn peer(a: PeerArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The words of message `seq` into a private buffer (the floor's and the socket's producer).
+fn fill(buf: &mut [u64], seq: u64) {
+    for (k, w) in buf.iter_mut().enumerate() {
+        *w = bench_word(seq, k);
+    }
+}
+
 fn spawn_peer(run_id: &str, via: &str, count: usize) -> Result<Child, Failure> {
     let exe = std::env::current_exe().map_err(err)?;
     Command::new(exe)
@@ -218,9 +225,7 @@ fn over_event(words: usize, count: usize, period: Duration) -> Result<Times, Fai
     for seq in 0..count as u64 {
         pace(start, period, seq);
         let t0 = monotonic_ns();
-        for (k, w) in buf.iter_mut().enumerate() {
-            *w = bench_word(seq, k);
-        }
+        fill(&mut buf, seq);
         std::hint::black_box(&buf);
         let written = monotonic_ns();
         bell.ring().map_err(err)?;
@@ -247,9 +252,7 @@ fn over_socket(words: usize, count: usize, period: Duration) -> Result<Times, Fa
     for seq in 0..count as u64 {
         pace(start, period, seq);
         let t0 = monotonic_ns();
-        for (k, w) in buf.iter_mut().enumerate() {
-            *w = bench_word(seq, k);
-        }
+        fill(&mut buf, seq);
         let written = monotonic_ns();
         let head = BenchPing { seq, written_ns: written, words: words as u64, _reserved: 0 };
         s.write_all(bytemuck::bytes_of(&head)).map_err(err)?;

@@ -107,7 +107,8 @@ impl SlotNet {
         state: &[f32; STATE_FEATURES],
         device: &Device,
     ) -> MixtureTensors {
-        let inp = self.inputs_with(1, g, device, |_, out| out.copy_from_slice(cells), state);
+        let copy = |_, out: &mut [u8]| out.iter_mut().zip(cells).for_each(|(d, &c)| *d = c);
+        let inp = self.inputs_with(1, g, device, copy, state);
         self.forward_inputs(inp).0
     }
 

@@ -34,13 +34,8 @@ pub struct Clusterer {
     labels: Vec<usize>,
 }
 
-/// Cell offsets after (0, 0, 0) in lexicographic order within two cells per axis (each pair of
-/// neighbouring cells is visited once), nearest first: the cells most likely joined are tested
-/// first, and later tests of cells joined through them are skipped.
-const fn norm(d: (i32, i32, i32)) -> i32 {
-    d.0 * d.0 + d.1 * d.1 + d.2 * d.2
-}
-
+/// Cell offsets after (0, 0, 0) in lexicographic order within two cells per axis: each pair of
+/// neighbouring cells is visited once.
 const FORWARD: [(i32, i32, i32); 62] = {
     let mut out = [(0, 0, 0); 62];
     let mut n = 0;
@@ -59,18 +54,6 @@ const FORWARD: [(i32, i32, i32); 62] = {
             dy += 1;
         }
         dx += 1;
-    }
-    // Insertion sort by squared length (const: no sort_by here); stable, so ties stay in order.
-    let mut i = 1;
-    while i < 62 {
-        let mut j = i;
-        while j > 0 && norm(out[j - 1]) > norm(out[j]) {
-            let t = out[j - 1];
-            out[j - 1] = out[j];
-            out[j] = t;
-            j -= 1;
-        }
-        i += 1;
     }
     out
 };

@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use std::time::Instant;
 
 use shared_types::config::{Config, GammaMode, PlannerConfig};
-use shared_types::{ARENA_HALF, Command, Component, Mixture, PlanStatus, RobotState, Stamp, Trace, chi2_2};
+use shared_types::{ARENA_HALF, Command, Component, Mixture, PlanStatus, RobotState, Stamp, chi2_2};
 
 use crate::ellipse::Ellipse;
 use crate::gamma::adaptive_gamma;
@@ -153,13 +153,6 @@ impl Planner {
         (command, plan)
     }
 
-    /// The command for a step whose input could not be trusted: stand still.
-    pub fn hold(trace: &Trace) -> Command {
-        let mut trace = *trace;
-        trace.stamp(Stamp::PlannerReceive);
-        Command { trace, status: PlanStatus::Hold as u32, ..Default::default() }
-    }
-
     /// One control step with explicit ellipses and gamma.
     pub fn plan_with(&mut self, x0: [f64; 2], goal: [f64; 2], ellipses: &[Ellipse], gamma: f64) -> Plan {
         let start = Instant::now();
@@ -286,9 +279,5 @@ impl shared_types::stage::PlannerRole for Planner {
             format!("step {}: fallback, braking ({})", mixture.trace.seq, plan.reason.unwrap_or_default())
         });
         (command, note)
-    }
-
-    fn hold(&mut self, trace: &Trace) -> Command {
-        Planner::hold(trace)
     }
 }
