@@ -5,12 +5,12 @@ use std::path::PathBuf;
 
 use gmipc_eval::datagen::EVALUATION_BASE;
 use gmipc_eval::evaluate::{self, Spec};
+use gmipc_eval::report::{ConfidenceReport, NavReport, ValidityReport};
 use gmipc_eval::runner::Trial;
 use gmipc_eval::write::write_json;
 use gmipc_ipc::ProviderKind;
 use gmipc_sim::Scenario;
 use gpu_kernels::Compute;
-use serde_json::Value;
 use shared_types::config::GammaMode;
 
 use crate::Failure;
@@ -94,7 +94,7 @@ fn progress(trials: usize) -> impl FnMut(usize, &Trial) {
 }
 
 /// Writes `doc` as DIR/NAME.
-pub fn save(out: &std::path::Path, name: &str, doc: &Value) -> Result<PathBuf, Failure> {
+pub fn save(out: &std::path::Path, name: &str, doc: &impl serde::Serialize) -> Result<PathBuf, Failure> {
     std::fs::create_dir_all(out)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", out.display())))?;
     let path = out.join(name);
@@ -118,85 +118,108 @@ pub fn run(e: Eval) -> Result<(), Failure> {
         Eval::Nav(a) => (a, "nav"),
     };
     let spec = spec(&a.model, a.scenario, a.trials, a.seed, &a.config, &a.gamma, a.driver == "oracle")?;
-    let doc = match which {
-        "validity" if a.with_confidence => {
-            evaluate::validity_and_confidence(&spec, &mut compute()?, progress(a.trials)).and_then(
-                |(v, c)| {
-                    let path = save(&a.out, "confidence.json", &c).map_err(|f| f.message)?;
-                    println!("{}", summary("confidence", &c));
-                    println!("wrote {}", path.display());
-                    Ok(v)
-                },
-            )
+    let written = match which {
+        "validity" => {
+            let (v, c) = if a.with_confidence {
+                let (v, c) = evaluate::validity_and_confidence(&spec, &mut compute()?, progress(a.trials))
+                    .map_err(Failure::runtime)?;
+                (v, Some(c))
+            } else {
+                (
+                    evaluate::validity(&spec, &mut compute()?, progress(a.trials))
+                        .map_err(Failure::runtime)?,
+                    None,
+                )
+            };
+            eprintln!();
+            if let Some(c) = c {
+                let path = save(&a.out, "confidence.json", &c)?;
+                println!("{}", confidence_line(&c));
+                println!("wrote {}", path.display());
+            }
+            write_area_steps(&a.out, &v.area_steps)?;
+            println!("{}", validity_line(&v.report));
+            save(&a.out, "validity.json", &v.report)?
         }
-        "validity" => evaluate::validity(&spec, &mut compute()?, progress(a.trials)),
-        "confidence" => evaluate::confidence(&spec, &mut compute()?, progress(a.trials)),
-        _ => evaluate::nav(&spec, progress(a.trials)),
-    }
-    .map_err(Failure::runtime)?;
-    eprintln!();
-    let mut doc = doc;
-    if let Some(rows) = doc.as_object_mut().and_then(|o| o.remove("area_steps")) {
-        let path = a.out.join("validity_steps.csv");
-        let mut csv = evaluate::STEP_COLUMNS.join(",") + "\n";
-        for r in rows.as_array().into_iter().flatten() {
-            let cells: Vec<String> = r
-                .as_array()
-                .into_iter()
-                .flatten()
-                .map(|v| v.as_f64().map_or("".into(), |x| format!("{x}")))
-                .collect();
-            csv.push_str(&(cells.join(",") + "\n"));
+        "confidence" => {
+            let c =
+                evaluate::confidence(&spec, &mut compute()?, progress(a.trials)).map_err(Failure::runtime)?;
+            eprintln!();
+            println!("{}", confidence_line(&c));
+            save(&a.out, "confidence.json", &c)?
         }
-        std::fs::create_dir_all(&a.out)
-            .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", a.out.display())))?;
-        gmipc_eval::write::atomic_write(&path, csv.as_bytes())
-            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-        println!("wrote {} (the sampled steps of the all-steps area figures)", path.display());
-    }
-    let path = save(&a.out, &format!("{which}.json"), &doc)?;
-    println!("{}", summary(which, &doc));
-    println!("wrote {}", path.display());
+        _ => {
+            let n = evaluate::nav(&spec, progress(a.trials)).map_err(Failure::runtime)?;
+            eprintln!();
+            println!("{}", nav_line(&n));
+            save(&a.out, "nav.json", &n)?
+        }
+    };
+    println!("wrote {}", written.display());
     Ok(())
 }
 
-/// One line of the figures that matter.
-pub fn summary(which: &str, d: &Value) -> String {
-    let f = |k: &str| d[k].as_f64().unwrap_or(f64::NAN);
-    let head = format!(
-        "{} on {} ({} trials)",
-        d["model"].as_str().unwrap_or("?"),
-        d["scenario"].as_str().unwrap_or("?"),
-        d["trials"]
-    );
-    match which {
-        "validity" => format!(
-            "{head}: inclusion all {:.4}, final {:.4}; valid steps all {:.1} %, final {:.1} %; area ratio all steps median {:.2} (p90 {:.2}), spurious {:.3}; compactness {:.3}/m^2, area ratio {:.2}, precision {:.3}; Lemma 1 bound {:.4} (measured miscoverage {:.4})",
-            f("inclusion_all"),
-            f("inclusion_final"),
-            f("valid_steps_all_pct"),
-            f("valid_steps_final_pct"),
-            f("area_ratio_all_median"),
-            f("area_ratio_all_p90"),
-            f("spurious_area_fraction_all_mean"),
-            f("compactness_final_mean"),
-            f("area_ratio_final_mean"),
-            f("precision_final_mean"),
-            d["lemma1"]["bound"].as_f64().unwrap_or(f64::NAN),
-            d["lemma1"]["measured_miscoverage"].as_f64().unwrap_or(f64::NAN),
-        ),
-        "confidence" => {
-            format!("{head}: solved confidence {:.3} over {} steps", f("solved_confidence_mean"), d["steps"])
-        }
-        _ => format!(
-            "{head}: success {:.2}, {} collisions, {} timeouts, {:.0} steps, {:.2} m, efficiency {:.3}, control {:.2} ms",
-            f("success_rate"),
-            d["collisions"],
-            d["timeouts"],
-            f("steps_mean"),
-            f("path_length_mean_m"),
-            f("efficiency_mean"),
-            f("ctrl_ms_mean")
-        ),
+/// validity_steps.csv: the sampled steps of the all-steps area figures.
+fn write_area_steps(out: &std::path::Path, rows: &[[f64; 7]]) -> Result<(), Failure> {
+    let path = out.join("validity_steps.csv");
+    let mut csv = evaluate::STEP_COLUMNS.join(",") + "\n";
+    for r in rows {
+        let cells: Vec<String> = r.iter().map(|x| format!("{x}")).collect();
+        csv.push_str(&(cells.join(",") + "\n"));
     }
+    std::fs::create_dir_all(out)
+        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", out.display())))?;
+    gmipc_eval::write::atomic_write(&path, csv.as_bytes())
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    println!("wrote {} (the sampled steps of the all-steps area figures)", path.display());
+    Ok(())
+}
+
+fn or_nan(v: Option<f64>) -> f64 {
+    v.unwrap_or(f64::NAN)
+}
+
+/// One line of the figures that matter.
+pub fn validity_line(d: &ValidityReport) -> String {
+    format!(
+        "{} on {} ({} trials): inclusion all {:.4}, final {:.4}; valid steps all {:.1} %, final {:.1} %; area ratio all steps median {:.2} (p90 {:.2}), spurious {:.3}; compactness {:.3}/m^2, area ratio {:.2}, precision {:.3}; Lemma 1 bound {:.4} (measured miscoverage {:.4})",
+        d.model,
+        d.scenario,
+        d.trials,
+        d.inclusion_all,
+        d.inclusion_final,
+        d.valid_steps_all_pct,
+        d.valid_steps_final_pct,
+        or_nan(d.area_ratio_all_median),
+        or_nan(d.area_ratio_all_p90),
+        or_nan(d.spurious_area_fraction_all_mean),
+        d.compactness_final_mean,
+        d.area_ratio_final_mean,
+        d.precision_final_mean,
+        d.lemma1.bound,
+        d.lemma1.measured_miscoverage,
+    )
+}
+
+pub fn confidence_line(d: &ConfidenceReport) -> String {
+    format!(
+        "{} on {} ({} trials): solved confidence {:.3} over {} steps",
+        d.model, d.scenario, d.trials, d.solved_confidence_mean, d.steps
+    )
+}
+
+pub fn nav_line(d: &NavReport) -> String {
+    format!(
+        "{} on {} ({} trials): success {:.2}, {} collisions, {} timeouts, {:.0} steps, {:.2} m, efficiency {:.3}, control {:.2} ms",
+        d.model,
+        d.scenario,
+        d.trials,
+        d.success_rate,
+        d.collisions,
+        d.timeouts,
+        or_nan(d.steps_mean),
+        or_nan(d.path_length_mean_m),
+        or_nan(d.efficiency_mean),
+        d.ctrl_ms_mean
+    )
 }

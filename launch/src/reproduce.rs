@@ -8,7 +8,6 @@ use std::process::{Child, Command, Stdio};
 use std::time::Instant;
 
 use gmipc_eval::datagen::EVALUATION_BASE;
-use serde_json::Value;
 
 use crate::Failure;
 use crate::tables;
@@ -114,105 +113,125 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
     let md = models_dir.display().to_string();
     let mut jobs = Vec::new();
     if a.models.is_none() {
-        for s in SCENARIOS {
-            let data = format!("{out}/data/{s}");
-            let n = sizes.data_trials.to_string();
-            jobs.push(job(
-                format!("datagen {s}"),
-                &["datagen", "--scenario", s, "--trials", &n, "--out", &data, "--force"],
-                vec![],
-            ));
-        }
-        // One DAgger round per scenario: a first GM-IPC network trained on the oracle's data
-        // drives the second data set, so every model also learns the states a learned set
-        // drives into (closed loop they differ from the oracle's: docs/RESULTS.md, session 5).
-        for s in SCENARIOS {
-            let (data, n, e) =
-                (format!("{out}/data/{s}"), sizes.data_trials.to_string(), sizes.epochs.to_string());
-            let driver = format!("{out}/dagger/gm-ipc-{s}-round0.safetensors");
-            let k = GM_IPC_K.to_string();
-            let mut args =
-                vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &driver];
-            if a.quick {
-                args.push("--no-calibration");
-            }
-            jobs.push(job(format!("train round-0 {s}"), &args, vec![format!("datagen {s}")]));
-            let dagger = format!("{out}/data/{s}-dagger");
-            jobs.push(job(
-                format!("datagen {s} dagger"),
-                &[
-                    "datagen",
-                    "--scenario",
-                    s,
-                    "--trials",
-                    &n,
-                    "--seed",
-                    DAGGER_SEED,
-                    "--driver",
-                    &driver,
-                    "--out",
-                    &dagger,
-                    "--force",
-                ],
-                vec![format!("train round-0 {s}")],
-            ));
-        }
-        for (name, s, k, flags) in models() {
-            let (data, dagger) = (format!("{out}/data/{s}"), format!("{out}/data/{s}-dagger"));
-            let attention = flags.windows(2).any(|f| f == ["--head", "attention"]);
-            let e = if attention { sizes.attention_epochs } else { sizes.epochs }.to_string();
-            let k = k.to_string();
-            let file = format!("{md}/{name}.safetensors");
-            let mut args = vec![
-                "train",
-                "--data",
-                &data,
-                "--data",
-                &dagger,
-                "--components",
-                &k,
-                "--epochs",
-                &e,
-                "--out",
-                &file,
-            ];
-            if !attention {
-                args.extend(["--patience", SLOT_PATIENCE]);
-            }
-            if a.quick {
-                // Two calibration trials are too few for epsilon 0.02.
-                args.push("--no-calibration");
-            }
-            args.extend(flags.iter().copied());
-            jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s} dagger")]));
-            let (trials, rounds, epsilon, miss) = sizes.calibration;
-            let miss = miss.to_string();
-            let (trials, rounds, epsilon) = (
-                a.calibration_trials.unwrap_or(trials).to_string(),
-                a.calibration_rounds.unwrap_or(rounds).to_string(),
-                a.calibration_epsilon.unwrap_or(epsilon).to_string(),
-            );
-            jobs.push(job(
-                format!("calibrate {name}"),
-                &[
-                    "calibrate",
-                    "--model",
-                    &file,
-                    "--scenario",
-                    s,
-                    "--trials",
-                    &trials,
-                    "--rounds",
-                    &rounds,
-                    "--epsilon",
-                    &epsilon,
-                    "--miss",
-                    &miss,
-                ],
-                vec![format!("train {name}")],
-            ));
-        }
+        jobs.extend(data_jobs(a, sizes, &out));
+        jobs.extend(train_jobs(a, sizes, &out, &md));
     }
+    jobs.extend(eval_jobs(a, sizes, &out, &md));
+    jobs
+}
+
+/// Each scenario's oracle-driven data, its round-0 model and the DAgger data that model drives.
+fn data_jobs(a: &Args, sizes: &Sizes, out: &str) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    for s in SCENARIOS {
+        let data = format!("{out}/data/{s}");
+        let n = sizes.data_trials.to_string();
+        jobs.push(job(
+            format!("datagen {s}"),
+            &["datagen", "--scenario", s, "--trials", &n, "--out", &data, "--force"],
+            vec![],
+        ));
+    }
+    // One DAgger round per scenario: a first GM-IPC network trained on the oracle's data
+    // drives the second data set, so every model also learns the states a learned set
+    // drives into (closed loop they differ from the oracle's: docs/RESULTS.md, session 5).
+    for s in SCENARIOS {
+        let (data, n, e) =
+            (format!("{out}/data/{s}"), sizes.data_trials.to_string(), sizes.epochs.to_string());
+        let driver = format!("{out}/dagger/gm-ipc-{s}-round0.safetensors");
+        let k = GM_IPC_K.to_string();
+        let mut args = vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &driver];
+        if a.quick {
+            args.push("--no-calibration");
+        }
+        jobs.push(job(format!("train round-0 {s}"), &args, vec![format!("datagen {s}")]));
+        let dagger = format!("{out}/data/{s}-dagger");
+        jobs.push(job(
+            format!("datagen {s} dagger"),
+            &[
+                "datagen",
+                "--scenario",
+                s,
+                "--trials",
+                &n,
+                "--seed",
+                DAGGER_SEED,
+                "--driver",
+                &driver,
+                "--out",
+                &dagger,
+                "--force",
+            ],
+            vec![format!("train round-0 {s}")],
+        ));
+    }
+    jobs
+}
+
+/// Every model of the tables: trained on both data sets, then calibrated closed loop.
+fn train_jobs(a: &Args, sizes: &Sizes, out: &str, md: &str) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    for (name, s, k, flags) in models() {
+        let (data, dagger) = (format!("{out}/data/{s}"), format!("{out}/data/{s}-dagger"));
+        let attention = flags.windows(2).any(|f| f == ["--head", "attention"]);
+        let e = if attention { sizes.attention_epochs } else { sizes.epochs }.to_string();
+        let k = k.to_string();
+        let file = format!("{md}/{name}.safetensors");
+        let mut args = vec![
+            "train",
+            "--data",
+            &data,
+            "--data",
+            &dagger,
+            "--components",
+            &k,
+            "--epochs",
+            &e,
+            "--out",
+            &file,
+        ];
+        if !attention {
+            args.extend(["--patience", SLOT_PATIENCE]);
+        }
+        if a.quick {
+            // Two calibration trials are too few for epsilon 0.02.
+            args.push("--no-calibration");
+        }
+        args.extend(flags.iter().copied());
+        jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s} dagger")]));
+        let (trials, rounds, epsilon, miss) = sizes.calibration;
+        let miss = miss.to_string();
+        let (trials, rounds, epsilon) = (
+            a.calibration_trials.unwrap_or(trials).to_string(),
+            a.calibration_rounds.unwrap_or(rounds).to_string(),
+            a.calibration_epsilon.unwrap_or(epsilon).to_string(),
+        );
+        jobs.push(job(
+            format!("calibrate {name}"),
+            &[
+                "calibrate",
+                "--model",
+                &file,
+                "--scenario",
+                s,
+                "--trials",
+                &trials,
+                "--rounds",
+                &rounds,
+                "--epsilon",
+                &epsilon,
+                "--miss",
+                &miss,
+            ],
+            vec![format!("train {name}")],
+        ));
+    }
+    jobs
+}
+
+/// The evaluations (every model and the references) and the run figures.
+fn eval_jobs(a: &Args, sizes: &Sizes, out: &str, md: &str) -> Vec<Job> {
+    let mut jobs = Vec::new();
     let seed = EVALUATION_BASE.to_string();
     // `gmipc eval KIND [EXTRA]` of one model on its scenario's held-out seeds.
     let eval = |kind: &str, extra: &[&str], name: &str, scenario: &str, trials: usize| {
@@ -359,11 +378,8 @@ pub fn run(a: Args) -> Result<(), Failure> {
             }
         }
     }
-    let read = |name: &str, file: &str| -> Option<Value> {
-        let p = a.out.join("eval").join(name).join(file);
-        serde_json::from_slice(&std::fs::read(p).ok()?).ok()
-    };
-    let written = tables::write_all(&a.out, &read).map_err(Failure::runtime)?;
+    let written = tables::write_all(&a.out, &tables::Evaluations::new(&a.out.join("eval")))
+        .map_err(Failure::runtime)?;
     for p in written {
         println!("wrote {}", p.display());
     }

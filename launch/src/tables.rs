@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use gmipc_eval::charts::{Scale, grouped_bars};
+use gmipc_eval::report::{self, ConfidenceReport, NavReport, ValidityReport};
 use gmipc_eval::write::atomic_write;
-use serde_json::Value;
 
 use crate::reproduce::SCENARIOS;
 
@@ -73,36 +73,69 @@ impl Table {
     }
 }
 
-fn num(v: &Value, key: &str) -> Option<f64> {
-    key.split('.').try_fold(v, |v, k| v.get(k)).and_then(Value::as_f64)
-}
-
 fn cell(v: Option<f64>, digits: usize) -> String {
     v.map(|x| format!("{x:.digits$}")).unwrap_or_else(|| "-".into())
 }
 
-fn validity_row(label: [&str; 2], v: Option<&Value>, paper: Option<[f64; 5]>) -> Vec<String> {
-    let get = |k: &str, d: usize| cell(v.and_then(|v| num(v, k)), d);
+/// The evaluation files of `gmipc reproduce` (DIR/NAME/validity.json, nav.json,
+/// confidence.json, NAME as "gm-ipc-mixed"), each read into its report type. A missing file is a
+/// job that did not run (its cells print "-"); a file that does not parse is reported.
+pub struct Evaluations {
+    dir: PathBuf,
+}
+
+impl Evaluations {
+    pub fn new(dir: &Path) -> Self {
+        Self { dir: dir.to_path_buf() }
+    }
+
+    fn read<T: serde::de::DeserializeOwned>(&self, name: &str, file: &str) -> Option<T> {
+        let path = self.dir.join(name).join(file);
+        if !path.exists() {
+            return None;
+        }
+        report::read(&path).map_err(|e| eprintln!("warning: {e}; its cells print \"-\"")).ok()
+    }
+
+    pub fn validity(&self, name: &str) -> Option<ValidityReport> {
+        self.read(name, "validity.json")
+    }
+
+    pub fn nav(&self, name: &str) -> Option<NavReport> {
+        self.read(name, "nav.json")
+    }
+
+    pub fn confidence(&self, name: &str) -> Option<ConfidenceReport> {
+        self.read(name, "confidence.json")
+    }
+}
+
+fn validity_row(label: [&str; 2], v: Option<&ValidityReport>, paper: Option<[f64; 5]>) -> Vec<String> {
+    let get = |f: fn(&ValidityReport) -> Option<f64>, d: usize| cell(v.and_then(f), d);
     let p = |i: usize, d: usize| cell(paper.map(|p| p[i]), d);
     vec![
         label[0].into(),
         label[1].into(),
-        get("inclusion_final", 3),
+        get(|v| Some(v.inclusion_final), 3),
         p(0, 3),
-        get("inclusion_all", 3),
+        get(|v| Some(v.inclusion_all), 3),
         p(1, 3),
-        get("valid_steps_final_pct", 1),
+        get(|v| Some(v.valid_steps_final_pct), 1),
         p(2, 1),
-        get("valid_steps_all_pct", 1),
+        get(|v| Some(v.valid_steps_all_pct), 1),
         p(3, 1),
-        format!("{} ± {}", get("compactness_final_mean", 3), get("compactness_final_std", 3)),
+        format!(
+            "{} ± {}",
+            get(|v| Some(v.compactness_final_mean), 3),
+            get(|v| Some(v.compactness_final_std), 3)
+        ),
         p(4, 2),
-        get("area_ratio_final_mean", 2),
-        get("area_ratio_all_median", 2),
-        get("area_ratio_all_p90", 2),
-        get("spurious_area_fraction_all_mean", 3),
-        get("precision_final_mean", 3),
-        get("lemma1.bound", 3),
+        get(|v| Some(v.area_ratio_final_mean), 2),
+        get(|v| v.area_ratio_all_median, 2),
+        get(|v| v.area_ratio_all_p90, 2),
+        get(|v| v.spurious_area_fraction_all_mean, 3),
+        get(|v| Some(v.precision_final_mean), 3),
+        get(|v| Some(v.lemma1.bound), 3),
     ]
 }
 
@@ -127,31 +160,37 @@ const VALIDITY_HEADER: [&str; 18] = [
     "Lemma 1 bound (delta 0.05)",
 ];
 
-/// Writes tables/ and figures/ under `out`; `read(model, file)` gives an evaluation's JSON.
-pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Result<Vec<PathBuf>, String> {
-    let mut tables = Vec::new();
-    let header = |h: &[&str]| h.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+fn header(h: &[&str]) -> Vec<String> {
+    h.iter().map(|s| s.to_string()).collect()
+}
 
+/// Table I: every paper row, then the reference rows, per scenario.
+fn table1(e: &Evaluations) -> Table {
     let mut rows = Vec::new();
     for s in SCENARIOS {
         for (_, m, p) in PAPER_VALIDITY.iter().filter(|r| r.0 == s) {
-            let name = format!("{m}-{s}");
-            rows.push(validity_row([s, m], read(&name, "validity.json").as_ref(), Some(*p)));
+            rows.push(validity_row([s, m], e.validity(&format!("{m}-{s}")).as_ref(), Some(*p)));
         }
         for m in REFERENCES {
-            rows.push(validity_row([s, m], read(&format!("{m}-{s}"), "validity.json").as_ref(), None));
+            rows.push(validity_row([s, m], e.validity(&format!("{m}-{s}")).as_ref(), None));
         }
     }
-    tables.push(Table { name: "table1_validity", header: header(&VALIDITY_HEADER), rows });
+    Table { name: "table1_validity", header: header(&VALIDITY_HEADER), rows }
+}
 
+/// Table II: the loss ablations on sofa.
+fn table2(e: &Evaluations) -> Table {
     let mut rows = Vec::new();
     for (name, p) in PAPER_ABLATION {
         let label = name.strip_prefix("gm-ipc-sofa").unwrap_or(name);
         let label = if label.is_empty() { "full" } else { label.trim_start_matches('-') };
-        rows.push(validity_row(["sofa", label], read(name, "validity.json").as_ref(), Some(p)));
+        rows.push(validity_row(["sofa", label], e.validity(name).as_ref(), Some(p)));
     }
-    tables.push(Table { name: "table2_ablation", header: header(&VALIDITY_HEADER), rows });
+    Table { name: "table2_ablation", header: header(&VALIDITY_HEADER), rows }
+}
 
+/// Table III: navigation, with the reference rows after GM-IPC's.
+fn table3(e: &Evaluations) -> Table {
     let mut rows = Vec::new();
     let nav_rows = PAPER_NAV.iter().flat_map(|&(s, m, p)| {
         let refs = REFERENCES.iter().map(move |&r| (s, r, None));
@@ -159,52 +198,50 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
             .chain(if m == "gm-ipc" { Some(refs) } else { None }.into_iter().flatten())
     });
     for (s, m, p) in nav_rows {
-        let v = read(&format!("{m}-{s}"), "nav.json");
-        let get = |k: &str, d: usize| cell(v.as_ref().and_then(|v| num(v, k)), d);
+        let v = e.nav(&format!("{m}-{s}"));
+        let get = |f: fn(&NavReport) -> Option<f64>, d: usize| cell(v.as_ref().and_then(f), d);
         let p = |i: usize, d: usize, f: f64| cell(p.map(|p| p[i] * f), d);
         rows.push(vec![
             s.into(),
             m.into(),
-            get("steps_mean", 1),
+            get(|v| v.steps_mean, 1),
             p(0, 1, 1.0),
-            get("path_length_mean_m", 2),
+            get(|v| v.path_length_mean_m, 2),
             p(1, 2, 1.0),
-            get("efficiency_mean", 3),
+            get(|v| v.efficiency_mean, 3),
             p(2, 2, 1.0),
-            get("ctrl_ms_mean", 2),
+            get(|v| Some(v.ctrl_ms_mean), 2),
             p(3, 0, 1e3),
-            get("success_rate", 2),
+            get(|v| Some(v.success_rate), 2),
             p(4, 2, 1.0),
-            get("collisions", 0),
-            get("timeouts", 0),
+            get(|v| Some(v.collisions as f64), 0),
+            get(|v| Some(v.timeouts as f64), 0),
         ]);
     }
-    tables.push(Table {
-        name: "table3_nav",
-        header: header(&[
-            "scenario",
-            "model",
-            "steps",
-            "paper",
-            "length (m)",
-            "paper",
-            "efficiency",
-            "paper",
-            "ctrl (ms)",
-            "paper",
-            "success",
-            "paper",
-            "collisions",
-            "timeouts",
-        ]),
-        rows,
-    });
+    let h = [
+        "scenario",
+        "model",
+        "steps",
+        "paper",
+        "length (m)",
+        "paper",
+        "efficiency",
+        "paper",
+        "ctrl (ms)",
+        "paper",
+        "success",
+        "paper",
+        "collisions",
+        "timeouts",
+    ];
+    Table { name: "table3_nav", header: header(&h), rows }
+}
 
+/// Table IV: solved confidence at equal area.
+fn table4(e: &Evaluations) -> Table {
     let mut rows = Vec::new();
     for (s, p) in PAPER_CONFIDENCE {
-        let get = |m: &str| {
-            read(&format!("{m}-{s}"), "confidence.json").and_then(|v| num(&v, "solved_confidence_mean"))
-        };
+        let get = |m: &str| e.confidence(&format!("{m}-{s}")).map(|c| c.solved_confidence_mean);
         rows.push(vec![
             s.into(),
             cell(get("ellip-1"), 3),
@@ -215,12 +252,13 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
             cell(get("em"), 3),
         ]);
     }
-    tables.push(Table {
-        name: "table4_confidence",
-        header: header(&["scenario", "Ellip-1", "paper Ellip", "GM-IPC", "paper GM-IPC", "oracle", "em"]),
-        rows,
-    });
+    let h = ["scenario", "Ellip-1", "paper Ellip", "GM-IPC", "paper GM-IPC", "oracle", "em"];
+    Table { name: "table4_confidence", header: header(&h), rows }
+}
 
+/// Writes tables/ and figures/ under `out` from the evaluations in `e`.
+pub fn write_all(out: &Path, e: &Evaluations) -> Result<Vec<PathBuf>, String> {
+    let tables = [table1(e), table2(e), table3(e), table4(e)];
     let dir = out.join("tables");
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let mut written = Vec::new();
@@ -236,36 +274,125 @@ pub fn write_all(out: &Path, read: &dyn Fn(&str, &str) -> Option<Value>) -> Resu
     let p = dir.join("tables.md");
     atomic_write(&p, all.as_bytes()).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
     written.push(p);
+    written.extend(figures(out, e)?);
+    Ok(written)
+}
 
+/// The headline columns as bar charts, one group per scenario.
+fn figures(out: &Path, e: &Evaluations) -> Result<Vec<PathBuf>, String> {
     let figs = out.join("figures");
     std::fs::create_dir_all(&figs).map_err(|e| format!("cannot create {}: {e}", figs.display()))?;
-    let bars = |key: &str, file: &str, models: &[&str], title: &str| -> Result<PathBuf, String> {
+    let models = ["gm-ipc", "ellip-1", "ellip-2"];
+    let bars = |file: &str, title: &str, figure: &dyn Fn(&str) -> Option<f64>| -> Result<PathBuf, String> {
         let groups: Vec<(String, Vec<Option<f64>>)> = SCENARIOS
             .iter()
-            .map(|s| {
-                (
-                    s.to_string(),
-                    models
-                        .iter()
-                        .map(|m| read(&format!("{m}-{s}"), file).and_then(|v| num(&v, key)))
-                        .collect(),
-                )
-            })
+            .map(|s| (s.to_string(), models.iter().map(|m| figure(&format!("{m}-{s}"))).collect()))
             .collect();
-        let c = grouped_bars(title, models, &groups, Scale::Shared);
-        let p = figs.join(format!("{}.png", key.replace('.', "_")));
-        c.save(&p)?;
+        let p = figs.join(format!("{file}.png"));
+        grouped_bars(title, &models, &groups, Scale::Shared).save(&p)?;
         Ok(p)
     };
-    let models = ["gm-ipc", "ellip-1", "ellip-2"];
-    written.push(bars("inclusion_all", "validity.json", &models, "INCLUSION (ALL STEPS)")?);
-    written.push(bars("compactness_final_mean", "validity.json", &models, "COMPACTNESS 1/M2 (FINAL)")?);
-    written.push(bars(
-        "solved_confidence_mean",
-        "confidence.json",
-        &models,
-        "SOLVED CONFIDENCE AT EQUAL AREA",
-    )?);
-    written.push(bars("success_rate", "nav.json", &models, "NAVIGATION SUCCESS")?);
-    Ok(written)
+    Ok(vec![
+        bars("inclusion_all", "INCLUSION (ALL STEPS)", &|n| e.validity(n).map(|v| v.inclusion_all))?,
+        bars("compactness_final_mean", "COMPACTNESS 1/M2 (FINAL)", &|n| {
+            e.validity(n).map(|v| v.compactness_final_mean)
+        })?,
+        bars("solved_confidence_mean", "SOLVED CONFIDENCE AT EQUAL AREA", &|n| {
+            e.confidence(n).map(|c| c.solved_confidence_mean)
+        })?,
+        bars("success_rate", "NAVIGATION SUCCESS", &|n| e.nav(n).map(|v| v.success_rate))?,
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gmipc_eval::report::{InvalidSteps, Lemma1};
+    use gmipc_eval::write::write_json;
+
+    fn validity(model: &str, inclusion_all: f64, median: Option<f64>) -> ValidityReport {
+        ValidityReport {
+            model: model.into(),
+            scenario: "mixed".into(),
+            seed: 9_000_000,
+            driver: "model".into(),
+            inclusion_final: 1.0,
+            inclusion_all,
+            valid_steps_final_pct: 100.0,
+            valid_steps_all_pct: 97.5,
+            valid_steps_final_pct_wilson95: [90.0, 100.0],
+            valid_steps_all_pct_wilson95: [96.0, 98.0],
+            invalid_steps: InvalidSteps { nothing_served: 1, none_covered: 0, partly_covered: 2 },
+            inclusion_perceived: 0.99,
+            valid_steps_perceived_pct: 98.0,
+            steps_nothing_perceived: 1,
+            area_ratio_all_median: median,
+            area_ratio_all_mean: median,
+            area_ratio_all_p90: median,
+            spurious_area_fraction_all_mean: Some(0.5),
+            area_all_steps: 10,
+            area_all_stride: 4,
+            area_all_samples: 1 << 18,
+            compactness_final_mean: 0.2,
+            compactness_final_std: 0.01,
+            area_ratio_final_mean: 3.0,
+            precision_final_mean: 0.4,
+            union_area_relative_se_max: 0.01,
+            area_samples: 1 << 22,
+            lemma1: Lemma1 {
+                delta: 0.05,
+                trials: 2,
+                empirical_clipped_inclusion_loss: 0.1,
+                bound: 0.96,
+                measured_miscoverage: 0.01,
+            },
+            trials: 2,
+            steps: 40,
+            outcomes: vec![gmipc_sim::record::Outcome::Reached, gmipc_sim::record::Outcome::TimedOut],
+        }
+    }
+
+    #[test]
+    fn tables_read_the_typed_reports_and_name_what_they_cannot_read() {
+        let out = std::env::temp_dir().join(format!("gmipc-tables-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let eval = out.join("eval");
+        let put = |name: &str, file: &str, doc: &dyn erased::Doc| {
+            std::fs::create_dir_all(eval.join(name)).unwrap();
+            doc.write(&eval.join(name).join(file));
+        };
+        put("gm-ipc-mixed", "validity.json", &validity("gm-ipc", 0.9912, Some(4.25)));
+        put("oracle-mixed", "validity.json", &validity("oracle", 1.0, None));
+        // A report cut short: its row prints "-", the others still fill.
+        std::fs::create_dir_all(eval.join("ellip-1-mixed")).unwrap();
+        std::fs::write(eval.join("ellip-1-mixed/validity.json"), "{\"model\": \"ellip-1\"").unwrap();
+        let e = Evaluations::new(&eval);
+        let back = e.validity("gm-ipc-mixed").unwrap();
+        assert_eq!(back, validity("gm-ipc", 0.9912, Some(4.25)));
+        assert!(e.validity("ellip-1-mixed").is_none());
+        assert!(e.validity("ellip-2-mixed").is_none());
+        write_all(&out, &e).unwrap();
+        let md = std::fs::read_to_string(out.join("tables/table1_validity.md")).unwrap();
+        let row =
+            |m: &str| md.lines().find(|l| l.starts_with(&format!("| mixed | {m} |"))).unwrap().to_owned();
+        let gm = row("gm-ipc");
+        assert!(gm.contains("| 0.991 |") && gm.contains("| 4.25 |"), "{gm}");
+        // The oracle has no area figures (null): "-", not 0.
+        let oracle = row("oracle");
+        assert!(oracle.contains("| 1.000 |") && oracle.matches("| - |").count() >= 2, "{oracle}");
+        assert!(row("ellip-1").starts_with("| mixed | ellip-1 | - | 0.983 | - |"), "{}", row("ellip-1"));
+        let _ = std::fs::remove_dir_all(&out);
+    }
+
+    /// Writes any report as JSON (the tests' files are written as `gmipc eval` writes them).
+    mod erased {
+        pub trait Doc {
+            fn write(&self, path: &std::path::Path);
+        }
+        impl<T: serde::Serialize> Doc for T {
+            fn write(&self, path: &std::path::Path) {
+                super::write_json(path, self).unwrap();
+            }
+        }
+    }
 }

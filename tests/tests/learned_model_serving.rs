@@ -61,10 +61,10 @@ fn a_model_file_is_served_by_the_ipc_stage() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    assert!(summary["ipc"].as_str().unwrap().ends_with("untrained.safetensors"), "{summary}");
-    assert!(summary["steps"].as_u64().unwrap() > 20, "{summary}");
+    let summary: gmipc_eval::report::RunSummary =
+        gmipc_eval::report::read(&out.join("summary.json")).unwrap();
+    assert!(summary.ipc.ends_with("untrained.safetensors"), "{summary:?}");
+    assert!(summary.steps > 20, "{summary:?}");
     let csv = std::fs::read_to_string(out.join("steps.csv")).unwrap();
     let steps = gmipc_sim::record::read_steps_csv(&csv).unwrap();
     let with_barriers = steps.iter().filter(|s| s.components > 0).count();

@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
+use gmipc_eval::report::{RunSummary, read};
 use gmipc_eval::runner::run_trial;
 use gmipc_ipc::{Provider, ProviderKind};
-use gmipc_sim::record::{TRAJECTORY_COLUMNS, read_steps_csv, steps_csv};
+use gmipc_sim::record::{StepStatus, TRAJECTORY_COLUMNS, read_steps_csv, steps_csv};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
 use shared_types::config::{ComputePolicy, Config};
@@ -55,28 +56,12 @@ fn four_processes_in_lockstep_match_the_in_process_runner_bit_for_bit() {
     }
     assert!(a.len() > 50);
 
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    for key in [
-        "scenario",
-        "seed",
-        "ipc",
-        "success",
-        "collided",
-        "steps",
-        "path_length_m",
-        "path_efficiency",
-        "fallback_steps",
-        "compute_adapter",
-    ] {
-        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
-    }
-    for stage in ["sim", "perception", "ipc", "planner", "end_to_end"] {
-        let s = &summary["latency_ms"][stage];
-        assert!(
-            s["p50"].as_f64().unwrap() > 0.0 && s["p99"].as_f64().unwrap() >= s["p50"].as_f64().unwrap(),
-            "{stage}: {s}"
-        );
+    let summary: RunSummary = read(&out.join("summary.json")).unwrap();
+    assert_eq!((summary.scenario.as_str(), summary.mode.as_str()), ("mixed", "lockstep"), "{summary:?}");
+    assert!(!summary.compute_adapter.is_empty());
+    for (stage, q) in summary.latency_ms.rows().into_iter().chain(summary.hop_latency_ms.rows()) {
+        let q = q.unwrap_or_else(|| panic!("{stage}: no latency in {summary:?}"));
+        assert!(q.p50 > 0.0 && q.p99 >= q.p50, "{stage}: {q:?}");
     }
     let pids: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("pids.json")).unwrap()).unwrap();
@@ -112,10 +97,9 @@ fn a_stage_swapped_through_the_pipeline_config_runs() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["steps"].as_u64().unwrap(), 40, "{summary}");
-    assert_eq!(summary["missed_commands"].as_u64().unwrap(), 0);
+    let summary: RunSummary = read(&out.join("summary.json")).unwrap();
+    assert_eq!(summary.steps, 40, "{summary:?}");
+    assert_eq!(summary.missed_commands, 0);
     // Only the replacement writes this line: the stock stage logs nothing here.
     let log = std::fs::read_to_string(out.join("logs/perception.log")).unwrap();
     let served: u64 = log
@@ -146,10 +130,10 @@ fn a_mixture_with_nan_is_rejected_and_the_robot_holds() {
     let csv = std::fs::read_to_string(out.join("steps.csv")).unwrap();
     for s in read_steps_csv(&csv).unwrap() {
         if s.seq % 5 == 4 {
-            assert_eq!(s.status, "hold", "{s:?}");
+            assert_eq!(s.status, StepStatus::Hold, "{s:?}");
             assert_eq!(s.velocity, [0.0, 0.0], "step {} must not move", s.seq);
         } else {
-            assert_ne!(s.status, "hold", "{s:?}");
+            assert_ne!(s.status, StepStatus::Hold, "{s:?}");
         }
     }
     let log = std::fs::read_to_string(out.join("logs/planner.log")).unwrap();
@@ -207,7 +191,7 @@ fn a_stage_killed_during_a_realtime_run_is_named_the_robot_holds_and_the_next_ru
     // The sim wrote what it had: the step in flight got no command and the robot held.
     let csv = std::fs::read_to_string(out.join("steps.csv")).expect("steps.csv written on shutdown");
     let last = read_steps_csv(&csv).unwrap().pop().unwrap();
-    assert_eq!(last.status, "missed", "{last:?}");
+    assert_eq!(last.status, StepStatus::Missed, "{last:?}");
     assert_eq!(last.velocity, [0.0, 0.0]);
     let sim: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("sim.json")).unwrap()).unwrap();

@@ -5,6 +5,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+use gmipc_eval::report::{ConfidenceReport, NavReport, ValidityReport, read};
+
 mod common;
 use common::gmipc;
 
@@ -30,19 +32,15 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
         ["gm-ipc-chair", "ellip-1-mixed", "ellip-2-multi-sofa", "gm-ipc-sofa-no-nll", "gm-ipc-sofa-no-empty"]
     {
         assert!(out.join("models").join(format!("{m}.safetensors")).is_file(), "model {m}");
-        let v: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("eval").join(m).join("validity.json")).unwrap())
-                .unwrap();
-        let incl = v["inclusion_all"].as_f64().unwrap();
-        assert!((0.0..=1.0).contains(&incl), "{m}: {v}");
-        assert!(
-            v["lemma1"]["bound"].as_f64().unwrap()
-                >= v["lemma1"]["empirical_clipped_inclusion_loss"].as_f64().unwrap()
-        );
+        let v: ValidityReport = read(&out.join("eval").join(m).join("validity.json")).unwrap();
+        assert!((0.0..=1.0).contains(&v.inclusion_all), "{m}: {v:?}");
+        assert!(v.lemma1.bound >= v.lemma1.empirical_clipped_inclusion_loss, "{m}: {v:?}");
+        assert_eq!(v.outcomes.len(), v.trials, "{m}: {v:?}");
     }
-    let nav: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("eval/gm-ipc-mixed/nav.json")).unwrap()).unwrap();
-    assert_eq!(nav["trials"], 1);
+    let nav: NavReport = read(&out.join("eval/gm-ipc-mixed/nav.json")).unwrap();
+    assert_eq!(nav.trials, 1);
+    let c: ConfidenceReport = read(&out.join("eval/gm-ipc-mixed/confidence.json")).unwrap();
+    assert!((0.0..=1.0).contains(&c.solved_confidence_mean), "{c:?}");
     // (table, a column our run always fills: nav has no path figures without a success)
     for (t, col) in
         [("table1_validity", 2), ("table2_ablation", 2), ("table3_nav", 10), ("table4_confidence", 1)]

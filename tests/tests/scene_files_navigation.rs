@@ -23,10 +23,10 @@ fn the_shipped_mixed_model_reaches_the_goal_in_unseen_furniture() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{scene}: {}", String::from_utf8_lossy(&o.stderr));
-        let summary: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-        assert_eq!(summary["status"], "reached", "{scene}: {summary}");
-        assert_eq!(summary["collided"], false, "{scene}: {summary}");
+        let summary: gmipc_eval::report::RunSummary =
+            gmipc_eval::report::read(&out.join("summary.json")).unwrap();
+        assert_eq!(summary.status, gmipc_sim::record::Outcome::Reached, "{scene}: {summary:?}");
+        assert!(!summary.collided, "{scene}: {summary:?}");
         let png = std::fs::read(out.join("snapshots.png")).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{scene}");
         let _ = std::fs::remove_dir_all(&out);

@@ -9,7 +9,6 @@ use gmipc_eval::runner::run_trial_with;
 use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
-use serde_json::json;
 use shared_types::OccupancyHeader;
 use shared_types::config::ComputePolicy;
 
@@ -87,9 +86,17 @@ pub fn ipc(a: IpcArgs) -> Result<(), Failure> {
     println!(
         "  ms per map: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}; components served, mean {mean_served:.2}"
     );
-    let doc = json!({ "bench": "ipc", "quick": a.quick, "model": a.model, "scenario": a.scenario.to_string(),
-        "seed": a.seed, "maps": maps.len(), "runs": runs, "mean_components": mean_served,
-        "ms_per_map": crate::bench::quantiles_json([p50, p90, p99, max]) });
+    let doc = gmipc_eval::bench_report::IpcBench {
+        bench: "ipc".into(),
+        quick: a.quick,
+        model: a.model.clone(),
+        scenario: a.scenario.to_string(),
+        seed: a.seed,
+        maps: maps.len(),
+        runs,
+        mean_components: mean_served,
+        ms_per_map: crate::bench::quantiles([p50, p90, p99, max]),
+    };
     let chart = gmipc_eval::charts::grouped_bars(
         "MIXTURE PROVIDER MS PER MAP",
         &QUANTILES,

@@ -5,10 +5,10 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use gmipc_eval::bench_report::{KernelsBench, RasterizeTimes, UnionAreaTimes};
 use gmipc_eval::charts::{Scale, grouped_bars};
 use gpu_kernels::rasterize_cpu;
 use gpu_kernels::union_area::{AreaEllipse, AreaQuery, AreaRect, union_area_cpu};
-use serde_json::json;
 use shared_types::GridSpec;
 
 use crate::Failure;
@@ -104,11 +104,21 @@ pub fn kernels(mut args: KernelArgs) -> Result<(), Failure> {
     for (n, t) in names.iter().zip(&raster) {
         println!("  {n:<26} p50 {:>8.3} ms  p99 {:>8.3} ms", t[0], t[2]);
     }
-    let doc = json!({
-        "bench": "kernels", "quick": args.quick, "adapter": adapter, "cores": cores, "reps": args.reps,
-        "union_area_ms": { "adapter": area[0], "cpu_1_thread": area[1], "cpu_all_cores": area[2], "columns": QUANTILES },
-        "rasterize_ms": { "adapter": raster[0], "cpu_1_thread": raster[1], "columns": QUANTILES },
-    });
+    let columns = QUANTILES.map(String::from);
+    let doc = KernelsBench {
+        bench: "kernels".into(),
+        quick: args.quick,
+        adapter: adapter.to_string(),
+        cores,
+        reps: args.reps,
+        union_area_ms: UnionAreaTimes {
+            adapter: area[0],
+            cpu_1_thread: area[1],
+            cpu_all_cores: area[2],
+            columns: columns.clone(),
+        },
+        rasterize_ms: RasterizeTimes { adapter: raster[0], cpu_1_thread: raster[1], columns },
+    };
     // p50 of each variant, each kernel on its own scale (about 200 ms against 0.5 ms).
     let chart = grouped_bars(
         "KERNELS, P50 MS",

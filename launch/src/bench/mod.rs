@@ -10,11 +10,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use gmipc_eval::Canvas;
+use gmipc_eval::bench_report::{
+    CameraBench, Median, PerceptionBench, PlannerBench, PlannerRow, ReplayFigures, ReplaySplit, Tail,
+    TrainBench,
+};
 use gmipc_eval::charts::{Scale, grouped_bars};
 use gmipc_eval::report::Quantiles;
 use gmipc_eval::write::write_json;
 use gmipc_sim::{DepthCamera, Frame, Scenario, Scene, rng_for};
-use serde_json::{Value, json};
+use serde::Serialize;
 
 use crate::Failure;
 use crate::scene_cmd::load_config;
@@ -131,13 +135,13 @@ pub fn percentiles(samples: &mut [f64]) -> [f64; 4] {
 }
 
 /// The JSON of (p50, p90, p99, max) as written by `percentiles`.
-pub fn quantiles_json(q: [f64; 4]) -> Value {
+pub fn quantiles(q: [f64; 4]) -> Quantiles {
     let [p50, p90, p99, max] = q;
-    serde_json::to_value(Quantiles { p50, p90, p99, max }).unwrap_or(Value::Null)
+    Quantiles { p50, p90, p99, max }
 }
 
 /// Writes DIR/NAME.json and DIR/NAME.png (both atomically) and says so.
-pub fn write_outputs(dir: &Path, name: &str, doc: &Value, chart: &Canvas) -> Result<(), Failure> {
+pub fn write_outputs(dir: &Path, name: &str, doc: &impl Serialize, chart: &Canvas) -> Result<(), Failure> {
     std::fs::create_dir_all(dir)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
     let (json, png) = (dir.join(format!("{name}.json")), dir.join(format!("{name}.png")));
@@ -204,11 +208,16 @@ fn camera(mut args: CameraArgs) -> Result<(), Failure> {
     println!("  ms per frame: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}");
     println!("  mean returns per frame: {:.0}", points as f64 / args.frames as f64);
     println!("  real-time budget at 10 Hz: 100 ms; p99 uses {:.1} % of it", p99);
-    let doc = json!({
-        "bench": "camera", "quick": args.quick, "width": w, "height": h, "scenario": args.scenario.as_str(),
-        "frames": args.frames, "ms_per_frame": quantiles_json([p50, p90, p99, max]),
-        "mean_returns": points as f64 / args.frames as f64,
-    });
+    let doc = CameraBench {
+        bench: "camera".into(),
+        quick: args.quick,
+        width: w,
+        height: h,
+        scenario: args.scenario.as_str().into(),
+        frames: args.frames,
+        ms_per_frame: quantiles([p50, p90, p99, max]),
+        mean_returns: points as f64 / args.frames as f64,
+    };
     let chart = grouped_bars(
         &format!("DEPTH CAMERA {w} X {h}, MS PER FRAME"),
         &QUANTILES,
@@ -278,15 +287,27 @@ fn planner(mut args: PlannerArgs) -> Result<(), Failure> {
             "  {count:>8} {steps:>7} {p50:>9.3} {p90:>9.3} {p99:>9.3} {max:>9.3} {fallbacks:>9} {reached:>5}/{}",
             args.runs
         );
-        rows.push(json!({ "ellipses": count, "steps": steps, "ms": quantiles_json([p50, p90, p99, max]),
-            "fallback_steps": fallbacks, "reached": reached, "runs": args.runs }));
+        rows.push(PlannerRow {
+            ellipses: count,
+            steps,
+            ms: quantiles([p50, p90, p99, max]),
+            fallback_steps: fallbacks,
+            runs: args.runs,
+            reached: Some(reached),
+            replay: None,
+        });
         groups.push(quantile_group(&format!("K = {count}"), [p50, p90, p99, max]));
     }
     if let Some(row) = replay_row(&args, &config, &mut groups)? {
         rows.push(row);
     }
-    let doc = json!({ "bench": "planner", "quick": args.quick, "horizon": n,
-        "sqp_iterations": config.planner.sqp_iterations, "rows": rows });
+    let doc = PlannerBench {
+        bench: "planner".into(),
+        quick: args.quick,
+        horizon: n as usize,
+        sqp_iterations: config.planner.sqp_iterations as usize,
+        rows,
+    };
     let chart =
         grouped_bars(&format!("PLANNER SOLVE MS PER STEP, N = {n}"), &QUANTILES, &groups, Scale::Shared);
     write_outputs(&args.out, "planner", &doc, &chart)
@@ -298,7 +319,7 @@ fn replay_row(
     args: &PlannerArgs,
     config: &shared_types::config::Config,
     groups: &mut Vec<(String, Vec<Option<f64>>)>,
-) -> Result<Option<Value>, Failure> {
+) -> Result<Option<PlannerRow>, Failure> {
     let default = args.replay == "models/gm-ipc-mixed.safetensors";
     if default && !Path::new(&args.replay).is_file() {
         println!("  (no replay row: {} not found from here; pass --replay MODEL)", args.replay);
@@ -336,13 +357,24 @@ fn replay_row(
         "", split[0][0], split[0][2], split[1][0], split[1][2], split[2][0], split[2][2]
     );
     groups.push(quantile_group(&format!("replay, M = {m}"), [p50, p90, p99, max]));
-    Ok(Some(json!({ "ellipses": m, "replay": args.replay, "scenario": args.replay_scenario.to_string(),
-        "seed": args.replay_seed, "memory_steps": config.planner.memory_steps, "steps": steps,
-        "ms": quantiles_json([p50, p90, p99, max]), "fallback_steps": fallbacks, "runs": args.runs,
-        "barriers": { "p50": b50, "max": bmax }, "solver_iterations": { "p50": i50, "p99": i99 },
-        "split_ms": { "guide": { "p50": split[0][0], "p99": split[0][2] },
-            "linearise": { "p50": split[1][0], "p99": split[1][2] },
-            "qp": { "p50": split[2][0], "p99": split[2][2] } } })))
+    let tail = |q: [f64; 4]| Tail { p50: q[0], p99: q[2] };
+    Ok(Some(PlannerRow {
+        ellipses: m as usize,
+        steps,
+        ms: quantiles([p50, p90, p99, max]),
+        fallback_steps: fallbacks,
+        runs: args.runs,
+        reached: None,
+        replay: Some(ReplayFigures {
+            replay: args.replay.clone(),
+            scenario: args.replay_scenario.to_string(),
+            seed: args.replay_seed,
+            memory_steps: config.planner.memory_steps as usize,
+            barriers: Median { p50: b50, max: bmax },
+            solver_iterations: Tail { p50: i50, p99: i99 },
+            split_ms: ReplaySplit { guide: tail(split[0]), linearise: tail(split[1]), qp: tail(split[2]) },
+        }),
+    }))
 }
 
 fn perception(mut args: PerceptionArgs) -> Result<(), Failure> {
@@ -382,9 +414,15 @@ fn perception(mut args: PerceptionArgs) -> Result<(), Failure> {
     let [p50, p90, p99, max] = percentiles(&mut ms);
     println!("perception, scenario {}, {} frames, rasterization on {adapter}", args.scenario, args.frames);
     println!("  ms per frame: p50 {p50:.3}  p90 {p90:.3}  p99 {p99:.3}  max {max:.3}");
-    let doc = json!({ "bench": "perception", "quick": args.quick, "scenario": args.scenario.as_str(),
-        "frames": args.frames, "adapter": adapter.name, "adapter_kind": adapter.kind.as_str(),
-        "ms_per_frame": quantiles_json([p50, p90, p99, max]) });
+    let doc = PerceptionBench {
+        bench: "perception".into(),
+        quick: args.quick,
+        scenario: args.scenario.as_str().into(),
+        frames: args.frames,
+        adapter: adapter.name.clone(),
+        adapter_kind: adapter.kind.as_str().into(),
+        ms_per_frame: quantiles([p50, p90, p99, max]),
+    };
     let chart = grouped_bars(
         "PERCEPTION MS PER FRAME",
         &QUANTILES,
@@ -488,10 +526,17 @@ fn train_bench(mut args: TrainBenchArgs) -> Result<(), Failure> {
     );
     println!("  throughput at p50: {samples:.0} samples/s");
     println!("  inference, one map: p50 {i50:.3} ms, p90 {i90:.3} ms, p99 {i99:.3} ms");
-    let doc = json!({ "bench": "train", "quick": args.quick, "backend": args.backend,
-        "components": args.components, "batch": opts.batch, "steps": args.steps,
-        "train_step_ms": quantiles_json([p50, p90, p99, pmax]), "samples_per_s": samples,
-        "inference_ms": quantiles_json([i50, i90, i99, imax]) });
+    let doc = TrainBench {
+        bench: "train".into(),
+        quick: args.quick,
+        backend: args.backend.clone(),
+        components: args.components,
+        batch: opts.batch,
+        steps: args.steps,
+        train_step_ms: quantiles([p50, p90, p99, pmax]),
+        samples_per_s: samples,
+        inference_ms: quantiles([i50, i90, i99, imax]),
+    };
     let chart = grouped_bars(
         &format!("GM-IPC NETWORK ON {}, MS", args.backend.to_uppercase()),
         &QUANTILES,

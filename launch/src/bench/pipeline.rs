@@ -5,8 +5,9 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+use gmipc_eval::bench_report::PipelineBench;
 use gmipc_eval::charts::{Scale, grouped_bars};
-use serde_json::{Value, json};
+use gmipc_eval::report::{Quantiles, RunSummary, read};
 
 use crate::Failure;
 
@@ -55,46 +56,45 @@ pub fn pipeline(a: PipelineArgs) -> Result<(), Failure> {
                 String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
             )));
         }
-        let s: Value = serde_json::from_slice(
-            &std::fs::read(dir.join("summary.json")).map_err(|e| Failure::runtime(e.to_string()))?,
-        )
-        .map_err(|e| Failure::runtime(e.to_string()))?;
-        eprintln!("run {}/{runs}: {} steps, {}", r + 1, s["steps"], s["status"]);
+        let s: RunSummary = read(&dir.join("summary.json")).map_err(Failure::runtime)?;
+        eprintln!("run {}/{runs}: {} steps, {}", r + 1, s.steps, s.status);
         summaries.push(s);
     }
-    let rows: Vec<(String, String)> = ["end_to_end", "sim", "perception", "ipc", "planner"]
-        .iter()
-        .map(|k| ("latency_ms".to_owned(), k.to_string()))
-        .chain(
-            summaries[0]["hop_latency_ms"]
-                .as_object()
-                .into_iter()
-                .flatten()
-                .map(|(k, _)| ("hop_latency_ms".to_owned(), k.clone())),
-        )
-        .collect();
+    // Every figure by its key: the stages, then the hops, for each run.
+    let figures = |s: &RunSummary| -> Vec<(&'static str, Option<Quantiles>)> {
+        s.latency_ms.rows().into_iter().chain(s.hop_latency_ms.rows()).collect()
+    };
+    let keys: Vec<&'static str> = figures(&summaries[0]).into_iter().map(|(k, _)| k).collect();
     let mode = if a.realtime { "real-time" } else { "lockstep" };
     println!(
         "{runs} {mode} runs of mixed seed 9000000 with {}; ms per control step, median over runs",
         a.model
     );
     println!("{:<34} {:>8} {:>8} {:>8} {:>8}", "", "p50", "p90", "p99", "max");
-    let (mut table, mut groups) = (serde_json::Map::new(), Vec::new());
-    for (group, key) in &rows {
-        let q: Vec<f64> = ["p50", "p90", "p99", "max"]
-            .iter()
-            .map(|p| median(summaries.iter().filter_map(|s| s[group][key][p].as_f64()).collect()))
+    let (mut table, mut groups) = (std::collections::BTreeMap::new(), Vec::new());
+    let per_run: Vec<Vec<(&'static str, Option<Quantiles>)>> = summaries.iter().map(figures).collect();
+    for (i, key) in keys.iter().enumerate() {
+        let q: Vec<f64> = (0..4)
+            .map(|p| median(per_run.iter().filter_map(|f| f[i].1.map(|q| q.array()[p])).collect()))
             .collect();
         // A figure no run reported (the sim's own time in real time) prints as "-".
         let cell = |v: f64| if v.is_finite() { format!("{v:>8.3}") } else { format!("{:>8}", "-") };
         println!("{:<34} {} {} {} {}", key, cell(q[0]), cell(q[1]), cell(q[2]), cell(q[3]));
-        table.insert(key.clone(), crate::bench::quantiles_json([q[0], q[1], q[2], q[3]]));
+        let measured = q.iter().all(|v| v.is_finite());
+        table.insert(key.to_string(), measured.then(|| crate::bench::quantiles([q[0], q[1], q[2], q[3]])));
         let short =
             key.replace("end_to_end", "end to end").replace("perception", "perc").replace("planner", "plan");
         groups.push((short.replace("_to_", ">"), vec![Some(q[0]), Some(q[2])]));
     }
-    let doc = json!({ "bench": "pipeline", "quick": a.quick, "realtime": a.realtime, "model": a.model, "runs": runs, "ms": table,
-        "adapter": summaries[0]["compute_adapter"] });
+    let doc = PipelineBench {
+        bench: "pipeline".into(),
+        quick: a.quick,
+        realtime: a.realtime,
+        model: a.model.clone(),
+        runs,
+        ms: table,
+        adapter: summaries[0].compute_adapter.clone(),
+    };
     let chart = grouped_bars("PIPELINE MS PER STEP: STAGES, HOPS", &["p50", "p99"], &groups, Scale::Shared);
     crate::bench::write_outputs(&a.out, "pipeline", &doc, &chart)
 }

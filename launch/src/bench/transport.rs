@@ -14,7 +14,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use gmipc_bus::{Bell, BellListener, Bus, Publisher, SlicePublisher, SliceSubscriber, Subscriber};
-use serde_json::json;
+use gmipc_eval::bench_report::{HopSplit, TransportBench, TransportRow};
 use shared_types::bench::{BENCH_MAX_WORDS, BenchPing, BenchPong, bench_word};
 use shared_types::monotonic_ns;
 
@@ -315,9 +315,16 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
                 s[3][0],
                 s[3][1]
             );
-            rows.push(json!({ "bytes": words * 8, "transport": via, "messages": timed,
-                "write_us": s[0], "hop_us": s[1], "read_us": s[2], "hop_plus_read_us": s[3],
-                "hop_split_us": { "hand_over": parts[0], "signal": parts[1], "wake_up": parts[2] } }));
+            rows.push(TransportRow {
+                bytes: words * 8,
+                transport: via.into(),
+                messages: timed,
+                write_us: s[0],
+                hop_us: s[1],
+                read_us: s[2],
+                hop_plus_read_us: s[3],
+                hop_split_us: HopSplit { hand_over: parts[0], signal: parts[1], wake_up: parts[2] },
+            });
             splits.push((format!("{kib} KiB"), via, parts));
         }
     }
@@ -330,41 +337,45 @@ pub fn transport(a: TransportArgs) -> Result<(), Failure> {
             p[0][0], p[0][1], p[1][0], p[1][1], p[2][0], p[2][1]
         );
     }
-    let get = |bytes: usize, via: &str, key: &str| {
-        rows.iter()
-            .find(|r| r["bytes"] == bytes && r["transport"] == via)
-            .and_then(|r| r[key][0].as_f64())
-            .unwrap_or(f64::NAN)
+    // The p50 of one figure of one row (NaN when the row is missing).
+    let get = |bytes: usize, via: &str, figure: fn(&TransportRow) -> [f64; 2]| {
+        rows.iter().find(|r| r.bytes == bytes && r.transport == via).map_or(f64::NAN, |r| figure(r)[0])
     };
+    let (hop, hop_read): (fn(&TransportRow) -> [f64; 2], fn(&TransportRow) -> [f64; 2]) =
+        (|r| r.hop_us, |r| r.hop_plus_read_us);
     let (small, big) = (SIZES[0] * 8, SIZES[2] * 8);
-    let flat = get(big, "iceoryx2", "hop_us") / get(small, "iceoryx2", "hop_us");
-    let speedup = get(big, "uds", "hop_plus_read_us") / get(big, "iceoryx2", "hop_plus_read_us");
+    let flat = get(big, "iceoryx2", hop) / get(small, "iceoryx2", hop);
+    let speedup = get(big, "uds", hop_read) / get(big, "iceoryx2", hop_read);
     println!("iceoryx2 hop at 4 MiB / at 1 KiB: {flat:.2}x (target <= 1.5x)");
-    let over_floor: Vec<f64> = SIZES
-        .iter()
-        .map(|&w| get(w * 8, "iceoryx2", "hop_us") - get(w * 8, "event only", "hop_us"))
-        .collect();
+    let over_floor: Vec<f64> =
+        SIZES.iter().map(|&w| get(w * 8, "iceoryx2", hop) - get(w * 8, "event only", hop)).collect();
     println!(
         "iceoryx2 hop above the bare event's, p50 us: {:.1} at 1 KiB, {:.1} at 300 KiB, {:.1} at 4 MiB",
         over_floor[0], over_floor[1], over_floor[2]
     );
     println!("4 MiB hop + read, socket / iceoryx2: {speedup:.1}x (target >= 3x)");
-    let doc = json!({ "bench": "transport", "quick": a.quick, "period_us": a.period_us, "rows": rows, "hop_4mib_over_1kib": flat,
-        "hop_plus_read_4mib_socket_over_iceoryx2": speedup, "hop_above_event_only_us": over_floor, "units": "microseconds [p50, p99]" });
-    crate::bench::write_outputs(&a.out, "transport", &doc, &plot(&rows))
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let chart = plot(&rows);
+    let doc = TransportBench {
+        bench: "transport".into(),
+        quick: a.quick,
+        period_us: a.period_us,
+        rows,
+        hop_4mib_over_1kib: finite(flat),
+        hop_plus_read_4mib_socket_over_iceoryx2: finite(speedup),
+        hop_above_event_only_us: over_floor.into_iter().map(finite).collect(),
+        units: "microseconds [p50, p99]".into(),
+    };
+    crate::bench::write_outputs(&a.out, "transport", &doc, &chart)
 }
 
 /// Hop + read p50 against payload size, log-log, one line per transport.
-fn plot(rows: &[serde_json::Value]) -> gmipc_eval::Canvas {
+fn plot(rows: &[TransportRow]) -> gmipc_eval::Canvas {
     let mut c = gmipc_eval::Canvas::new(640, 0.0, 1.0);
     c.text(10, 8, "HOP + READ P50 (US) VS PAYLOAD, LOG-LOG", [0, 0, 0], 2);
     let (x0, x1, y0, y1) = (60.0, 600.0, 580.0, 60.0);
-    let pts: Vec<(&str, f64, f64)> = rows
-        .iter()
-        .filter_map(|r| {
-            Some((r["transport"].as_str()?, r["bytes"].as_f64()?, r["hop_plus_read_us"][0].as_f64()?))
-        })
-        .collect();
+    let pts: Vec<(&str, f64, f64)> =
+        rows.iter().map(|r| (r.transport.as_str(), r.bytes as f64, r.hop_plus_read_us[0])).collect();
     let (lx0, lx1) = ((1024f64).log10(), ((4 << 20) as f64).log10());
     let ly1 = pts.iter().map(|p| p.2.max(1.0).log10()).fold(1.0, f64::max).ceil();
     let to = |b: f64, us: f64| {

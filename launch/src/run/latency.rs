@@ -1,6 +1,5 @@
 //! Latency from the Trace stamps in steps.csv: per-stage compute and per-hop transport.
 
-use serde_json::Value;
 use shared_types::Stamp;
 
 use crate::bench::percentiles;
@@ -53,10 +52,6 @@ pub fn table(stamps: &[Stamps], sim_compute: bool) -> Vec<Row> {
 }
 
 /// p50 / p90 / p99 / max of `values` as JSON; null for none.
-pub fn stats(values: &[f64]) -> Value {
-    serde_json::to_value(gmipc_eval::report::Quantiles::of(values)).unwrap_or(Value::Null)
-}
-
 pub fn print(rows: &[Row]) {
     println!(
         "latency per control step (ms)   {:>8} {:>8} {:>8} {:>8} {:>6}",

@@ -15,6 +15,7 @@ use gmipc_eval::plots::{step_plot, trajectory_plot};
 use gmipc_eval::write::{atomic_write, write_json};
 use gmipc_sim::record::{CsvStep, TrialResult, read_steps_csv};
 use serde_json::json;
+use gmipc_eval::report::{HopLatency, Quantiles, RunSummary, StageLatency};
 
 use crate::Failure;
 use children::{Stage, stop_all};
@@ -286,35 +287,42 @@ fn summarise(
     let steps = read_steps_csv(&csv).map_err(Failure::runtime)?;
     let stamps = latency::parse_stamps(&steps);
     let table = latency::table(&stamps, !args.realtime);
-    let stat = |name: &str| {
-        table.iter().find(|r| r.name == name).map(|r| latency::stats(&r.values)).unwrap_or_default()
-    };
+    let stat = |name: &str| table.iter().find(|r| r.name == name).and_then(|r| Quantiles::of(&r.values));
     let provider = &p.provider;
-    let summary = json!({
-        "scenario": p.scene.scenario,
-        "seed": p.scene.seed,
-        "ipc": if provider == "oracle" { "oracle (ground truth: upper bound)".to_owned() } else { provider.clone() },
-        "success": result.success,
-        "collided": result.collided,
-        "status": result.status,
-        "steps": result.steps,
-        "path_length_m": result.path_length_m,
-        "path_efficiency": result.path_efficiency,
-        "fallback_steps": result.fallback_steps,
-        "missed_commands": result.missed_commands,
-        "compute_adapter": adapter,
-        "mode": if args.realtime { "realtime" } else { "lockstep" },
-        "run_id": run_id,
-        "wall_s": began.elapsed().as_secs_f64(),
-        "latency_ms": {
-            "sim": stat("sim"), "perception": stat("perception"), "ipc": stat("ipc"),
-            "planner": stat("planner"), "end_to_end": stat("end_to_end"),
+    let summary = RunSummary {
+        scenario: p.scene.scenario.clone(),
+        seed: p.scene.seed,
+        ipc: if provider == "oracle" {
+            "oracle (ground truth: upper bound)".to_owned()
+        } else {
+            provider.clone()
         },
-        "hop_latency_ms": {
-            "sim_to_perception": stat("hop sim->perception"), "perception_to_ipc": stat("hop perception->ipc"),
-            "ipc_to_planner": stat("hop ipc->planner"), "planner_to_sim": stat("hop planner->sim"),
+        success: result.success,
+        collided: result.collided,
+        status: result.status,
+        steps: result.steps,
+        path_length_m: result.path_length_m,
+        path_efficiency: result.path_efficiency,
+        fallback_steps: result.fallback_steps,
+        missed_commands: result.missed_commands,
+        compute_adapter: adapter.to_owned(),
+        mode: if args.realtime { "realtime" } else { "lockstep" }.into(),
+        run_id: run_id.to_owned(),
+        wall_s: began.elapsed().as_secs_f64(),
+        latency_ms: StageLatency {
+            sim: stat("sim"),
+            perception: stat("perception"),
+            ipc: stat("ipc"),
+            planner: stat("planner"),
+            end_to_end: stat("end_to_end"),
         },
-    });
+        hop_latency_ms: HopLatency {
+            sim_to_perception: stat("hop sim->perception"),
+            perception_to_ipc: stat("hop perception->ipc"),
+            ipc_to_planner: stat("hop ipc->planner"),
+            planner_to_sim: stat("hop planner->sim"),
+        },
+    };
     let summary_path = args.out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io(&summary_path))?;
     Ok((result, steps, table))

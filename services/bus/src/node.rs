@@ -98,6 +98,32 @@ pub(crate) fn terminated() -> bool {
     }
     let now = SignalHandler::termination_requested();
     if now {
+/// The limits every service of a run is created with (event services: `max_nodes` notifiers
+/// and listeners), for clients in other languages that open them (run.json states them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    /// The most samples a subscriber holds before the oldest is overwritten.
+    pub buffer: usize,
+    pub max_nodes: usize,
+}
+
+pub const LIMITS: Limits =
+    Limits { max_publishers: MAX_PUBLISHERS, max_subscribers: MAX_SUBSCRIBERS, buffer: BUFFER, max_nodes: MAX_NODES };
+
+/// The limits every publish-subscribe service is created and opened with, fixed-size and slice
+/// alike: a stage opening a service with other limits would be refused by iceoryx2.
+pub(crate) fn with_limits<P: core::fmt::Debug + IceoryxSend + ?Sized, H: core::fmt::Debug + ZeroCopySend>(
+    b: iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service>,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service> {
+    b.max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .subscriber_max_buffer_size(BUFFER)
+        .max_nodes(MAX_NODES)
+        .history_size(0)
+}
+
         TERMINATED.store(true, Ordering::Relaxed);
     }
     now

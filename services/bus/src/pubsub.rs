@@ -13,7 +13,7 @@ use iceoryx2::sample::Sample;
 use shared_types::Validate;
 
 use crate::error::BusError;
-use crate::node::{BUFFER, Bus, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS};
+use crate::node::{Bus, with_limits};
 use crate::wake::{listener, notifier, wait_for};
 
 /// What both ends of a fixed-size channel need of a message type.
@@ -23,14 +23,7 @@ impl<T: Debug + Copy + Zeroable + ZeroCopySend + Validate + 'static> Message for
 type PortFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 fn service<T: Message>(bus: &Bus, name: &ServiceName) -> Result<PortFactory<T>, BusError> {
-    bus.node
-        .service_builder(name)
-        .publish_subscribe::<T>()
-        .max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(BUFFER)
-        .max_nodes(MAX_NODES)
-        .history_size(0)
+    with_limits(bus.node.service_builder(name).publish_subscribe::<T>())
         .open_or_create()
         .map_err(|e| BusError::setup(format!("service {name}"), e))
 }

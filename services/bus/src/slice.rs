@@ -13,7 +13,7 @@ use iceoryx2::sample::Sample;
 use shared_types::ValidationError;
 
 use crate::error::BusError;
-use crate::node::{BUFFER, Bus, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS};
+use crate::node::{Bus, with_limits};
 use crate::wake::{listener, notifier, wait_for};
 
 pub trait Header: Debug + Copy + Default + ZeroCopySend + 'static {}
@@ -28,15 +28,7 @@ type PortFactory<H, T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [T], H>;
 
 fn service<H: Header, T: Item>(bus: &Bus, name: &ServiceName) -> Result<PortFactory<H, T>, BusError> {
-    bus.node
-        .service_builder(name)
-        .publish_subscribe::<[T]>()
-        .user_header::<H>()
-        .max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(BUFFER)
-        .max_nodes(MAX_NODES)
-        .history_size(0)
+    with_limits(bus.node.service_builder(name).publish_subscribe::<[T]>().user_header::<H>())
         .open_or_create()
         .map_err(|e| BusError::setup(format!("service {name}"), e))
 }

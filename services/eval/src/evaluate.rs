@@ -6,12 +6,12 @@
 use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
-use serde_json::{Value, json};
 use shared_types::config::{ComputePolicy, Config};
 use shared_types::{Component, Point2};
 
 use crate::areas::{SAMPLES, STEP_SAMPLES, clipped_union, solved_confidence, step_areas};
 use crate::metrics::{inclusion_rate, wilson};
+use crate::report::{ConfidenceReport, InvalidSteps, Lemma1, NavReport, ValidityReport};
 use crate::runner::{Trial, run_trial_with};
 
 /// Stepwise validity threshold (paper Sec. IV-C).
@@ -56,9 +56,9 @@ fn mean(v: &[f64]) -> f64 {
     if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 }
 }
 
-/// The mean, or null when there is nothing to average (no successful trial).
-fn mean_or_null(v: &[f64]) -> Value {
-    if v.is_empty() { Value::Null } else { json!(mean(v)) }
+/// The mean, or None (null) when there is nothing to average (no successful trial).
+fn mean_or_null(v: &[f64]) -> Option<f64> {
+    if v.is_empty() { None } else { Some(mean(v)) }
 }
 
 fn std(v: &[f64]) -> f64 {
@@ -165,7 +165,7 @@ struct ValidityAcc {
     union_se: Vec<f64>,
     trial_loss: Vec<f64>,
     trial_miss: Vec<f64>,
-    outcomes: Vec<String>,
+    outcomes: Vec<gmipc_sim::record::Outcome>,
     /// Invalid steps by cause: nothing served, served but none of V_t covered, partly covered.
     invalid: [usize; 3],
     /// Inclusion of the steps whose map had an occupied cell.
@@ -183,14 +183,22 @@ struct ValidityAcc {
 pub const STEP_COLUMNS: [&str; 7] =
     ["trial", "step", "inclusion", "footprint_m2", "union_m2", "spurious_fraction", "components"];
 
-/// The q-quantile (nearest rank) of `v`, or null when it is empty.
-fn quantile(v: &[f64], q: f64) -> Value {
+/// The q-quantile (nearest rank) of `v`, or None (null) when it is empty.
+fn quantile(v: &[f64], q: f64) -> Option<f64> {
     if v.is_empty() {
-        return Value::Null;
+        return None;
     }
     let mut s = v.to_vec();
     s.sort_by(f64::total_cmp);
-    json!(s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1])
+    Some(s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1])
+}
+
+/// validity.json's figures and the sampled steps behind its all-steps area figures (the rows
+/// of validity_steps.csv, `STEP_COLUMNS`).
+#[derive(Debug, Clone)]
+pub struct Validity {
+    pub report: ValidityReport,
+    pub area_steps: Vec<[f64; 7]>,
 }
 
 impl ValidityAcc {
@@ -231,60 +239,61 @@ impl ValidityAcc {
                 2
             }] += 1;
         }
-        self.outcomes.push(trial.result.status.to_string());
+        self.outcomes.push(trial.result.status);
         Ok(())
     }
 
-    fn doc(&self, spec: &Spec) -> Value {
+    fn doc(&self, spec: &Spec) -> Validity {
         let valid = |v: &[f64]| v.iter().filter(|&&r| r >= VALID_INCLUSION).count();
         let (all, finals) = (&self.all, &self.finals);
         let (va, vf) = (valid(all), valid(finals));
         let m = self.trial_loss.len().max(1) as f64;
         let hoeffding = ((1.0 / LEMMA1_DELTA).ln() / (2.0 * m)).sqrt();
-        json!({
-            "model": spec.kind.to_string(),
-            "scenario": spec.scenario.as_str(),
-            "seed": spec.seed,
-            "driver": if spec.open_loop { "oracle" } else { "model" },
-            "inclusion_final": mean(finals),
-            "inclusion_all": mean(all),
-            "valid_steps_final_pct": 100.0 * vf as f64 / finals.len().max(1) as f64,
-            "valid_steps_all_pct": 100.0 * va as f64 / all.len().max(1) as f64,
-            "valid_steps_final_pct_wilson95": wilson(vf, finals.len()).map(|v| 100.0 * v),
-            "valid_steps_all_pct_wilson95": wilson(va, all.len()).map(|v| 100.0 * v),
-            "invalid_steps": {
-                "nothing_served": self.invalid[0],
-                "none_covered": self.invalid[1],
-                "partly_covered": self.invalid[2],
+        let pct = |k: usize, n: usize| 100.0 * k as f64 / n.max(1) as f64;
+        let report = ValidityReport {
+            model: spec.kind.to_string(),
+            scenario: spec.scenario.as_str().into(),
+            seed: spec.seed,
+            driver: if spec.open_loop { "oracle" } else { "model" }.into(),
+            inclusion_final: mean(finals),
+            inclusion_all: mean(all),
+            valid_steps_final_pct: pct(vf, finals.len()),
+            valid_steps_all_pct: pct(va, all.len()),
+            valid_steps_final_pct_wilson95: wilson(vf, finals.len()).map(|v| 100.0 * v),
+            valid_steps_all_pct_wilson95: wilson(va, all.len()).map(|v| 100.0 * v),
+            invalid_steps: InvalidSteps {
+                nothing_served: self.invalid[0],
+                none_covered: self.invalid[1],
+                partly_covered: self.invalid[2],
             },
-            "inclusion_perceived": mean(&self.perceived),
-            "valid_steps_perceived_pct": 100.0 * valid(&self.perceived) as f64 / self.perceived.len().max(1) as f64,
-            "steps_nothing_perceived": all.len() - self.perceived.len(),
-            "area_ratio_all_median": quantile(&self.ratio_all, 0.5),
-            "area_ratio_all_mean": mean_or_null(&self.ratio_all),
-            "area_ratio_all_p90": quantile(&self.ratio_all, 0.9),
-            "spurious_area_fraction_all_mean": mean_or_null(&self.spurious_all),
-            "area_all_steps": self.ratio_all.len(),
-            "area_all_stride": AREA_STRIDE,
-            "area_all_samples": STEP_SAMPLES,
-            "area_steps": self.rows,
-            "compactness_final_mean": mean(&self.compact),
-            "compactness_final_std": std(&self.compact),
-            "area_ratio_final_mean": mean(&self.ratio),
-            "precision_final_mean": mean(&self.precision),
-            "union_area_relative_se_max": self.union_se.iter().cloned().fold(0.0, f64::max),
-            "area_samples": SAMPLES,
-            "lemma1": {
-                "delta": LEMMA1_DELTA,
-                "trials": self.trial_loss.len(),
-                "empirical_clipped_inclusion_loss": mean(&self.trial_loss),
-                "bound": mean(&self.trial_loss) + hoeffding,
-                "measured_miscoverage": mean(&self.trial_miss),
+            inclusion_perceived: mean(&self.perceived),
+            valid_steps_perceived_pct: pct(valid(&self.perceived), self.perceived.len()),
+            steps_nothing_perceived: all.len() - self.perceived.len(),
+            area_ratio_all_median: quantile(&self.ratio_all, 0.5),
+            area_ratio_all_mean: mean_or_null(&self.ratio_all),
+            area_ratio_all_p90: quantile(&self.ratio_all, 0.9),
+            spurious_area_fraction_all_mean: mean_or_null(&self.spurious_all),
+            area_all_steps: self.ratio_all.len(),
+            area_all_stride: AREA_STRIDE,
+            area_all_samples: STEP_SAMPLES,
+            compactness_final_mean: mean(&self.compact),
+            compactness_final_std: std(&self.compact),
+            area_ratio_final_mean: mean(&self.ratio),
+            precision_final_mean: mean(&self.precision),
+            union_area_relative_se_max: self.union_se.iter().cloned().fold(0.0, f64::max),
+            area_samples: SAMPLES,
+            lemma1: Lemma1 {
+                delta: LEMMA1_DELTA,
+                trials: self.trial_loss.len(),
+                empirical_clipped_inclusion_loss: mean(&self.trial_loss),
+                bound: mean(&self.trial_loss) + hoeffding,
+                measured_miscoverage: mean(&self.trial_miss),
             },
-            "trials": spec.trials,
-            "steps": all.len(),
-            "outcomes": self.outcomes,
-        })
+            trials: spec.trials,
+            steps: all.len(),
+            outcomes: self.outcomes.clone(),
+        };
+        Validity { report, area_steps: self.rows.clone() }
     }
 }
 
@@ -306,18 +315,18 @@ impl ConfidenceAcc {
         Ok(())
     }
 
-    fn doc(&self, spec: &Spec) -> Value {
-        json!({
-            "model": spec.kind.to_string(),
-            "scenario": spec.scenario.as_str(),
-            "seed": spec.seed,
-            "solved_confidence_mean": mean(&self.solved),
-            "solved_confidence_std": std(&self.solved),
-            "area_factor": CONFIDENCE_AREA_FACTOR,
-            "step_stride": CONFIDENCE_STRIDE,
-            "steps": self.solved.len(),
-            "trials": spec.trials,
-        })
+    fn doc(&self, spec: &Spec) -> ConfidenceReport {
+        ConfidenceReport {
+            model: spec.kind.to_string(),
+            scenario: spec.scenario.as_str().into(),
+            seed: spec.seed,
+            solved_confidence_mean: mean(&self.solved),
+            solved_confidence_std: std(&self.solved),
+            area_factor: CONFIDENCE_AREA_FACTOR,
+            step_stride: CONFIDENCE_STRIDE,
+            steps: self.solved.len(),
+            trials: spec.trials,
+        }
     }
 }
 
@@ -327,7 +336,7 @@ fn validity_confidence(
     compute: &mut Compute,
     mut progress: impl FnMut(usize, &Trial),
     want: [bool; 2],
-) -> Result<(Value, Value), String> {
+) -> Result<(Validity, ConfidenceReport), String> {
     let tau = shared_types::chi2_2(spec.config.ipc.rho);
     let (mut v, mut c) = (ValidityAcc::default(), ConfidenceAcc::default());
     let mut error = None;
@@ -357,7 +366,7 @@ pub fn validity(
     spec: &Spec,
     compute: &mut Compute,
     progress: impl FnMut(usize, &Trial),
-) -> Result<Value, String> {
+) -> Result<Validity, String> {
     Ok(validity_confidence(spec, compute, progress, [true, false])?.0)
 }
 
@@ -367,7 +376,7 @@ pub fn confidence(
     spec: &Spec,
     compute: &mut Compute,
     progress: impl FnMut(usize, &Trial),
-) -> Result<Value, String> {
+) -> Result<ConfidenceReport, String> {
     Ok(validity_confidence(spec, compute, progress, [false, true])?.1)
 }
 
@@ -376,12 +385,12 @@ pub fn validity_and_confidence(
     spec: &Spec,
     compute: &mut Compute,
     progress: impl FnMut(usize, &Trial),
-) -> Result<(Value, Value), String> {
+) -> Result<(Validity, ConfidenceReport), String> {
     validity_confidence(spec, compute, progress, [true, true])
 }
 
 /// nav.json: success = goal within 500 steps without collision.
-pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Value, String> {
+pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<NavReport, String> {
     let (mut success, mut collisions, mut timeouts, mut fallbacks) = (0usize, 0usize, 0usize, 0usize);
     let (mut steps, mut length, mut efficiency, mut ctrl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     run(spec, |k, trial, _| {
@@ -400,23 +409,23 @@ pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Value
         progress(k, trial);
     })?;
     let n = spec.trials;
-    Ok(json!({
-        "model": spec.kind.to_string(),
-        "scenario": spec.scenario.as_str(),
-        "seed": spec.seed,
-        "trials": n,
-        "success_rate": success as f64 / n.max(1) as f64,
-        "success_rate_wilson95": wilson(success, n),
-        "steps_mean": mean_or_null(&steps),
-        "path_length_mean_m": mean_or_null(&length),
-        "efficiency_mean": mean_or_null(&efficiency),
-        "ctrl_ms_mean": mean(&ctrl),
-        "collisions": collisions,
-        "collision_rate_wilson95": wilson(collisions, n),
-        "timeouts": timeouts,
-        "fallback_steps": fallbacks,
-        "note": "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step; fallback_steps: braking fallbacks over all trials",
-    }))
+    Ok(NavReport {
+        model: spec.kind.to_string(),
+        scenario: spec.scenario.as_str().into(),
+        seed: spec.seed,
+        trials: n,
+        success_rate: success as f64 / n.max(1) as f64,
+        success_rate_wilson95: wilson(success, n),
+        steps_mean: mean_or_null(&steps),
+        path_length_mean_m: mean_or_null(&length),
+        efficiency_mean: mean_or_null(&efficiency),
+        ctrl_ms_mean: mean(&ctrl),
+        collisions,
+        collision_rate_wilson95: wilson(collisions, n),
+        timeouts,
+        fallback_steps: fallbacks,
+        note: "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step; fallback_steps: braking fallbacks over all trials".into(),
+    })
 }
 
 #[cfg(test)]

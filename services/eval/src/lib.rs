@@ -3,6 +3,7 @@
 //! the Monte Carlo areas, and the pictures and charts (a small PNG canvas with its own font).
 
 pub mod areas;
+pub mod bench_report;
 pub mod canvas;
 pub mod charts;
 pub mod datagen;

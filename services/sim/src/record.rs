@@ -19,17 +19,62 @@ pub struct StepRow {
     pub missed: bool,
 }
 
+/// What the planner did at one step, as steps.csv's `status` column names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepStatus {
+    Solved,
+    Relaxed,
+    Fallback,
+    Hold,
+    /// The command never came: the robot held.
+    Missed,
+    /// A status code this version does not know.
+    Unknown,
+}
+
+impl StepStatus {
+    pub const ALL: [StepStatus; 6] = [
+        StepStatus::Solved,
+        StepStatus::Relaxed,
+        StepStatus::Fallback,
+        StepStatus::Hold,
+        StepStatus::Missed,
+        StepStatus::Unknown,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            StepStatus::Solved => "solved",
+            StepStatus::Relaxed => "relaxed",
+            StepStatus::Fallback => "fallback",
+            StepStatus::Hold => "hold",
+            StepStatus::Missed => "missed",
+            StepStatus::Unknown => "unknown",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<StepStatus> {
+        StepStatus::ALL.into_iter().find(|s| s.name() == name)
+    }
+}
+
+impl std::fmt::Display for StepStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl StepRow {
-    pub fn status_name(&self) -> &'static str {
+    pub fn status(&self) -> StepStatus {
         if self.missed {
-            return "missed";
+            return StepStatus::Missed;
         }
         match PlanStatus::from_u32(self.command.status) {
-            Some(PlanStatus::Solved) => "solved",
-            Some(PlanStatus::Relaxed) => "relaxed",
-            Some(PlanStatus::Fallback) => "fallback",
-            Some(PlanStatus::Hold) => "hold",
-            None => "unknown",
+            Some(PlanStatus::Solved) => StepStatus::Solved,
+            Some(PlanStatus::Relaxed) => StepStatus::Relaxed,
+            Some(PlanStatus::Fallback) => StepStatus::Fallback,
+            Some(PlanStatus::Hold) => StepStatus::Hold,
+            None => StepStatus::Unknown,
         }
     }
 }
@@ -60,7 +105,7 @@ pub fn csv_row(r: &StepRow) -> String {
         c.velocity[1],
         c.active_components,
         c.gamma,
-        r.status_name(),
+        r.status(),
         c.qp_iterations,
         c.solve_ns,
         c.solver_iterations,
@@ -86,8 +131,7 @@ pub struct CsvStep {
     pub velocity: [f32; 2],
     pub components: u32,
     pub gamma: f32,
-    /// solved, relaxed, fallback, hold, missed (`StepRow::status_name`).
-    pub status: String,
+    pub status: StepStatus,
     pub qp_iterations: u32,
     pub solve_ns: u64,
     pub solver_iterations: u32,
@@ -127,7 +171,11 @@ pub fn read_steps_csv(text: &str) -> Result<Vec<CsvStep>, String> {
                 velocity: [num!(4, "ux"), num!(5, "uy")],
                 components: num!(6, "components"),
                 gamma: num!(7, "gamma"),
-                status: at(8, "status")?.to_owned(),
+                status: {
+                    let name = at(8, "status")?;
+                    StepStatus::parse(name)
+                        .ok_or(format!("steps.csv line {}: status: not a step status: {name:?}", n + 1))?
+                },
                 qp_iterations: num!(9, "qp_iterations"),
                 solve_ns: num!(10, "solve_ns"),
                 solver_iterations: num!(11, "solver_iterations"),
@@ -339,10 +387,15 @@ mod tests {
         assert_eq!(back.len(), 2);
         let (a, b) = (&back[0], &back[1]);
         assert_eq!((a.seq, a.position, a.heading, a.velocity), (7, [1.5, -2.0], 0.1, [0.25, -0.125]));
-        assert_eq!((a.components, a.gamma, a.status.as_str()), (2, 0.4, "relaxed"));
+        assert_eq!((a.components, a.gamma, a.status), (2, 0.4, StepStatus::Relaxed));
         assert_eq!((a.qp_iterations, a.solve_ns, a.solver_iterations), (1, 812_000, 13));
         assert_eq!(a.stamps_ns, command.trace.stamps_ns);
-        assert_eq!((b.status.as_str(), b.velocity), ("missed", [0.0, 0.0]));
+        assert_eq!((b.status, b.velocity), (StepStatus::Missed, [0.0, 0.0]));
+        for st in StepStatus::ALL {
+            assert_eq!(StepStatus::parse(st.name()), Some(st));
+        }
+        let bad = steps_csv(&rows).replace(",relaxed,", ",solvedish,");
+        assert!(read_steps_csv(&bad).unwrap_err().contains("status"), "{:?}", read_steps_csv(&bad));
         // A cut line or a foreign header is an error naming where.
         let mut text = steps_csv(&rows);
         text.truncate(text.len() - 30);
