@@ -415,29 +415,13 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         String::from("epoch,train_loss,train_inclusion,val_inclusion,learning_rate,seconds,samples_per_s\n");
     let device = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;
     let (model, logs) = train(&train_split, &val_split, &opts, &arch, &device, |l| {
-        println!(
-            "{:>5} {:>10.4} {:>10.4} {:>10.4} {:>9.2e} {:>7.1} {:>9.1}",
-            l.epoch,
-            l.train_loss,
-            l.train_inclusion,
-            l.val_inclusion,
-            l.learning_rate,
-            l.seconds,
-            l.samples_per_s
-        );
+        let [e, loss, incl, val, lr, sec, rate] = epoch_figures(l);
+        println!("{e:>5} {loss:>10.4} {incl:>10.4} {val:>10.4} {lr:>9.2e} {sec:>7.1} {rate:>9.1}");
     })
     .map_err(Failure::runtime)?;
     for l in &logs {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
-            l.epoch,
-            l.train_loss,
-            l.train_inclusion,
-            l.val_inclusion,
-            l.learning_rate,
-            l.seconds,
-            l.samples_per_s
-        ));
+        let row: Vec<String> = epoch_figures(l).iter().map(|v| v.to_string()).collect();
+        csv.push_str(&(row.join(",") + "\n"));
     }
     let best = logs.iter().map(|l| l.val_inclusion).fold(f64::INFINITY, f64::min);
     let name = args.out.file_stem().and_then(|s| s.to_str()).unwrap_or("model").to_owned();
@@ -473,4 +457,17 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         log_path.display()
     );
     Ok(())
+}
+
+/// One epoch's figures, in the order of the .train.csv columns (the epoch as a number).
+fn epoch_figures(l: &gmipc_ipc::train::EpochLog) -> [f64; 7] {
+    [
+        l.epoch as f64,
+        l.train_loss,
+        l.train_inclusion,
+        l.val_inclusion,
+        l.learning_rate,
+        l.seconds,
+        l.samples_per_s,
+    ]
 }

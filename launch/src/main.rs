@@ -45,8 +45,10 @@ enum Command {
     Scene(scene_cmd::Args),
     /// Run one trial as four processes (sim, perception, ipc, planner) on an iceoryx2 bus.
     ///
-    /// Lockstep by default (deterministic); --realtime steps at 1/dt. Writes summary.json,
-    /// steps.csv, pids.json, trajectory.png, snapshots.png (six steps: that step's map and ellipses) and logs/ into --out, and prints the latency table.
+    /// Lockstep by default (deterministic); --realtime steps at 1/dt. Writes run.json (the run
+    /// id and every service, before the first step), summary.json, steps.csv, pids.json,
+    /// trajectory.png, snapshots.png (six steps: that step's map and ellipses), logs/ and, with
+    /// --record, run.mcap (Foxglove) into --out, and prints the latency table.
     /// If a stage dies, names it, shows the end of its stderr and exits 1.
     Run(run::Args),
     /// Record training data: randomised trials of a scenario driven by the data-collection
@@ -71,6 +73,32 @@ enum Command {
     /// Measure a part of the pipeline and print its figures (median, p90, p99).
     #[command(subcommand)]
     Bench(bench::Bench),
+    /// Write the wire types for another language: Python ctypes classes or a C header, from
+    /// the Rust definitions (the committed clients/python/gmipc_types.py and
+    /// clients/c/gmipc_types.h are this output; a test fails when they drift).
+    Schema(SchemaArgs),
+}
+
+#[derive(clap::Args)]
+struct SchemaArgs {
+    #[arg(long, value_parser = ["python", "c"])]
+    lang: String,
+    /// Write here (atomically) instead of to stdout.
+    #[arg(long, value_name = "FILE")]
+    out: Option<std::path::PathBuf>,
+}
+
+fn schema(a: SchemaArgs) -> Result<(), Failure> {
+    let text = if a.lang == "python" { shared_types::mirrors::python() } else { shared_types::mirrors::c() };
+    match a.out {
+        None => print!("{text}"),
+        Some(p) => {
+            shared_types::files::atomic_write(&p, text.as_bytes())
+                .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", p.display())))?;
+            println!("wrote {}", p.display());
+        }
+    }
+    Ok(())
 }
 
 /// A failure to report: one line on stderr, and the exit code.
@@ -104,6 +132,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => calibrate_cmd::run(a),
         Command::Bench(b) => bench::run(b),
         Command::Reproduce(a) => reproduce::run(a),
+        Command::Schema(a) => schema(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,9 +1,12 @@
 //! `gmipc run`: the four stages as separate processes on one iceoryx2 bus.
 
 mod children;
+mod foxglove;
 mod latency;
+mod mcap_out;
 mod pipeline;
 mod recorder;
+mod runinfo;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -12,10 +15,10 @@ use std::time::{Duration, Instant};
 
 use gmipc_eval::canvas::Canvas;
 use gmipc_eval::plots::{step_plot, trajectory_plot};
+use gmipc_eval::report::{HopLatency, Quantiles, RunSummary, StageLatency};
 use gmipc_eval::write::{atomic_write, write_json};
 use gmipc_sim::record::{CsvStep, TrialResult, read_steps_csv};
 use serde_json::json;
-use gmipc_eval::report::{HopLatency, Quantiles, RunSummary, StageLatency};
 
 use crate::Failure;
 use children::{Stage, stop_all};
@@ -45,7 +48,21 @@ pub struct Args {
     /// Steps before the trial counts as a timeout (default: run.max_steps, 500).
     #[arg(long)]
     steps: Option<u32>,
-    /// Output directory: summary.json, steps.csv, pids.json, trajectory.png, snapshots.png, logs/.
+    /// Write run.mcap into --out: point clouds, occupancy maps, the 95 % ellipses and true
+    /// footprints, robot and camera poses, commands and per-stage latency, under Foxglove's
+    /// schema names (open it in Foxglove: File > Open local file).
+    #[arg(long)]
+    record: bool,
+    /// With --record: keep every N-th point cloud (a cloud is about 200 kB; the other channels
+    /// keep every step).
+    #[arg(long, value_name = "N", default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    record_cloud_every: u64,
+    /// The run id (the prefix of every service name, `gmipc/ID/...`): 1-64 characters of
+    /// A-Z a-z 0-9 _ -. Default: a fresh one. run.json in --out names it before the first step.
+    #[arg(long, value_name = "ID")]
+    run_id: Option<String>,
+    /// Output directory: run.json, summary.json, steps.csv, pids.json, trajectory.png,
+    /// snapshots.png, logs/ (and run.mcap with --record).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
 }
@@ -71,7 +88,10 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> Failure + '_ {
 pub fn run(args: Args) -> Result<(), Failure> {
     let p = prepare(&args)?;
     catch_signals();
-    let run_id = format!("run-{}-{}", std::process::id(), shared_types::monotonic_ns() % 1_000_000_000);
+    let run_id = match &args.run_id {
+        Some(id) => id.clone(),
+        None => format!("run-{}-{}", std::process::id(), shared_types::monotonic_ns() % 1_000_000_000),
+    };
     let mut s = spawn(&args, &p, &run_id)?;
     let pids: serde_json::Map<String, serde_json::Value> =
         s.running.iter().map(|s| (s.name.clone(), json!(s.pid()))).collect();
@@ -93,6 +113,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
     outcome?;
     let (result, steps, table) = summarise(&args, &p, &run_id, &s.adapter, began)?;
     draw(&args, &p, &result, &steps, &recording)?;
+    if args.record {
+        record(&args, &p, &steps, &recording)?;
+    }
     println!(
         "{}: {} steps, path {:.2} m (efficiency {}), {} fallback steps, {} missed commands",
         result.status,
@@ -155,7 +178,26 @@ fn prepare(args: &Args) -> Result<Prepared, Failure> {
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", logs.display())))?;
     let config_path = args.out.join("config.toml");
     atomic_write(&config_path, config.to_toml().as_bytes()).map_err(io(&config_path))?;
-    for stale in ["summary.json", "steps.csv", "sim.json", "pids.json", "trajectory.png", "snapshots.png"] {
+    if let Some(id) = &args.run_id {
+        shared_types::services::check_run_id(id).map_err(|e| Failure::input(format!("--run-id: {e}")))?;
+        let live = gmipc_bus::Bus::live_nodes(id).map_err(|e| Failure::runtime(e.to_string()))?;
+        if !live.is_empty() {
+            return Err(Failure::input(format!(
+                "--run-id {id}: a run with that id is going on (nodes {}); choose another",
+                live.join(", ")
+            )));
+        }
+    }
+    for stale in [
+        "run.json",
+        "run.mcap",
+        "summary.json",
+        "steps.csv",
+        "sim.json",
+        "pids.json",
+        "trajectory.png",
+        "snapshots.png",
+    ] {
         let _ = std::fs::remove_file(args.out.join(stale));
     }
     Ok(Prepared { config, scene, provider, stages, logs, config_path })
@@ -233,9 +275,13 @@ fn spawn(args: &Args, p: &Prepared, run_id: &str) -> Result<Spawned, Failure> {
             }
         }
         let (tx, rx) = std::sync::mpsc::channel();
-        s.recorder = Some(recorder::start(run_id.to_owned(), s.stop.clone(), tx));
+        let clouds = args.record.then_some(args.record_cloud_every);
+        s.recorder = Some(recorder::start(run_id.to_owned(), clouds, s.stop.clone(), tx));
         rx.recv().map_err(|_| Failure::runtime("recorder thread died"))?.map_err(Failure::runtime)?;
+        // Where the run is, before its first step; again with the sim's pid once it runs.
+        announce(args, p, run_id, &s.running)?;
         start_stage("sim", &mut s.running)?;
+        announce(args, p, run_id, &s.running)?;
         Ok::<_, Failure>(())
     })();
     if let Err(f) = started {
@@ -244,6 +290,39 @@ fn spawn(args: &Args, p: &Prepared, run_id: &str) -> Result<Spawned, Failure> {
         return Err(f);
     }
     Ok(s)
+}
+
+/// Writes run.json: the run id, every service with its types, the limits, the stages.
+fn announce(args: &Args, p: &Prepared, run_id: &str, running: &[Stage]) -> Result<(), Failure> {
+    let mut info = runinfo::RunInfo::new(run_id, args.realtime, &p.scene.scenario, p.scene.seed);
+    for name in ["sim", "perception", "ipc", "planner"] {
+        let pid = running.iter().find(|s| s.name == name).map(|s| s.pid());
+        let mut command = p.stages[name].clone();
+        command.extend(stage_args(args, p, run_id, name));
+        info.stages.push(runinfo::StageInfo { name: name.to_owned(), pid, command });
+    }
+    let path = args.out.join("run.json");
+    write_json(&path, &info).map_err(io(&path))
+}
+
+/// run.mcap, and what it holds.
+fn record(args: &Args, p: &Prepared, steps: &[CsvStep], rec: &recorder::Recording) -> Result<(), Failure> {
+    let path = args.out.join("run.mcap");
+    let w = mcap_out::write(&path, &p.scene, steps, rec, &p.config).map_err(Failure::runtime)?;
+    let counts: Vec<String> = w.messages.iter().map(|(t, n)| format!("{t} {n}")).collect();
+    println!(
+        "recorded {} ({:.1} MB, lz4): {}{}",
+        path.display(),
+        w.bytes as f64 / 1e6,
+        counts.join(", "),
+        if rec.lost > 0 {
+            format!("; {} maps or mixtures lost (the recorder fell behind)", rec.lost)
+        } else {
+            String::new()
+        }
+    );
+    println!("  open it in Foxglove (https://app.foxglove.dev or the desktop app): File > Open local file");
+    Ok(())
 }
 
 /// Watches the stages until the sim ends the run; any other exit, or SIGINT, is a failure.

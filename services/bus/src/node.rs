@@ -55,21 +55,32 @@ impl Bus {
     /// Names of the nodes of `run_id` whose process died without cleaning up (and that no
     /// start has cleaned up since).
     pub fn dead_nodes(run_id: &str) -> Result<Vec<String>, BusError> {
+        Self::nodes(run_id, false)
+    }
+
+    /// Names of the nodes of `run_id` whose process is alive (a run with that id is going on).
+    pub fn live_nodes(run_id: &str) -> Result<Vec<String>, BusError> {
+        Self::nodes(run_id, true)
+    }
+
+    fn nodes(run_id: &str, alive: bool) -> Result<Vec<String>, BusError> {
         let prefix = format!("{run_id}/");
-        let mut dead = Vec::new();
+        let mut found = Vec::new();
         Node::<ipc::Service>::list(Config::global_config(), |state| {
-            if let NodeState::Dead(view) = state {
-                if let Some(details) = view.details() {
-                    let name = details.name().as_str().to_owned();
-                    if name.starts_with(&prefix) {
-                        dead.push(name);
-                    }
+            let details = match (&state, alive) {
+                (NodeState::Dead(view), false) => view.details().as_ref(),
+                (NodeState::Alive(view), true) => view.details().as_ref(),
+                _ => None,
+            };
+            if let Some(name) = details.map(|d| d.name().as_str().to_owned()) {
+                if name.starts_with(&prefix) {
+                    found.push(name);
                 }
             }
             CallbackProgression::Continue
         })
         .map_err(|e| BusError::setup("node list", e))?;
-        Ok(dead)
+        Ok(found)
     }
 
     pub(crate) fn names(&self, topic: &str) -> Result<(ServiceName, ServiceName), BusError> {
@@ -87,17 +98,6 @@ pub(crate) const MAX_SUBSCRIBERS: usize = 4;
 pub(crate) const BUFFER: usize = 4;
 pub(crate) const MAX_NODES: usize = 8;
 
-static TERMINATED: AtomicBool = AtomicBool::new(false);
-
-/// True once SIGINT or SIGTERM arrived in this process. No system call: `Node::wait(ZERO)`,
-/// used before, is a nanosleep that lasts the timer slack (about 58 us here), and it sat on
-/// every receive's path. Latched, because iceoryx2's check resets the flag it reads.
-pub(crate) fn terminated() -> bool {
-    if TERMINATED.load(Ordering::Relaxed) {
-        return true;
-    }
-    let now = SignalHandler::termination_requested();
-    if now {
 /// The limits every service of a run is created with (event services: `max_nodes` notifiers
 /// and listeners), for clients in other languages that open them (run.json states them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -109,8 +109,12 @@ pub struct Limits {
     pub max_nodes: usize,
 }
 
-pub const LIMITS: Limits =
-    Limits { max_publishers: MAX_PUBLISHERS, max_subscribers: MAX_SUBSCRIBERS, buffer: BUFFER, max_nodes: MAX_NODES };
+pub const LIMITS: Limits = Limits {
+    max_publishers: MAX_PUBLISHERS,
+    max_subscribers: MAX_SUBSCRIBERS,
+    buffer: BUFFER,
+    max_nodes: MAX_NODES,
+};
 
 /// The limits every publish-subscribe service is created and opened with, fixed-size and slice
 /// alike: a stage opening a service with other limits would be refused by iceoryx2.
@@ -124,6 +128,17 @@ pub(crate) fn with_limits<P: core::fmt::Debug + IceoryxSend + ?Sized, H: core::f
         .history_size(0)
 }
 
+static TERMINATED: AtomicBool = AtomicBool::new(false);
+
+/// True once SIGINT or SIGTERM arrived in this process. No system call: `Node::wait(ZERO)`,
+/// used before, is a nanosleep that lasts the timer slack (about 58 us here), and it sat on
+/// every receive's path. Latched, because iceoryx2's check resets the flag it reads.
+pub(crate) fn terminated() -> bool {
+    if TERMINATED.load(Ordering::Relaxed) {
+        return true;
+    }
+    let now = SignalHandler::termination_requested();
+    if now {
         TERMINATED.store(true, Ordering::Relaxed);
     }
     now
