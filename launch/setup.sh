@@ -39,3 +39,34 @@ ensure_runtime_dir() {
         mkdir -p "$XDG_RUNTIME_DIR" && chmod 700 "$XDG_RUNTIME_DIR"
     fi
 }
+
+# The Python clients (clients/python): a virtual environment with the iceoryx2 0.10.0 bindings,
+# numpy and mcap from the package registry, at target/pyenv (exported as GMIPC_PYTHON).
+ensure_python_clients() {
+    local env="$gmipc_root/target/pyenv"
+    local want="iceoryx2==0.10.0 numpy mcap"
+    if [ -x "$env/bin/python" ] && [ "$(cat "$env/.gmipc-packages" 2>/dev/null)" = "$want" ]; then
+        export GMIPC_PYTHON="$env/bin/python"
+        return 0
+    fi
+    if ! command -v python3 >/dev/null 2>&1; then
+        say "python3 not found: the Python client tests need python3 (3.9 or newer) with venv"
+        exit 1
+    fi
+    say "installing the Python clients' packages ($want) into target/pyenv"
+    mkdir -p "$gmipc_root/target"
+    if ! python3 -m venv "$env" >/dev/null 2>&1; then
+        if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+            export DEBIAN_FRONTEND=noninteractive
+            apt-get update -qq >/dev/null && apt-get install -y -qq python3-venv >/dev/null
+            python3 -m venv "$env"
+        else
+            say "python3 -m venv failed: install python3-venv and retry"
+            exit 1
+        fi
+    fi
+    # shellcheck disable=SC2086
+    "$env/bin/pip" install -q --disable-pip-version-check $want
+    echo "$want" > "$env/.gmipc-packages"
+    export GMIPC_PYTHON="$env/bin/python"
+}

@@ -7,6 +7,7 @@ cd "$gmipc_root"
 ensure_cargo
 ensure_software_vulkan
 ensure_runtime_dir
+ensure_python_clients
 start=$(date +%s)
 cargo test --release --workspace --locked "$@"
 echo "launch/test.sh: all tests passed in $(( $(date +%s) - start )) s"

@@ -8,6 +8,8 @@ A slice payload (point cloud, occupancy cells) is `iox2.Slice[T]`: see clients/p
 import ctypes
 
 K_MAX = 8
+# Every service of a run is created with these (open_or_create with the same, or open).
+MAX_PUBLISHERS, MAX_SUBSCRIBERS, SUBSCRIBER_MAX_BUFFER_SIZE, MAX_NODES, HISTORY_SIZE = 1, 4, 4, 8, 0
 # Trace.stamps_ns indices.
 STAMP_SIM_PUBLISH = 0
 STAMP_PERCEPTION_RECEIVE = 1

@@ -17,3 +17,12 @@ pub const K_MAX: usize = 8;
 
 /// Ground-truth footprint points V_t per step (2.5 cm spacing over a few pieces of furniture).
 pub const MAX_TRUTH_POINTS: usize = 65_536;
+
+/// What every publish-subscribe service of a run is created with, by every stage in every
+/// language (iceoryx2 refuses to open a service with other limits than it was created with):
+/// one publisher, up to four subscribers each holding up to four samples, eight nodes, no
+/// history. Event services: `BUS_MAX_NODES` nodes, notifiers and listeners.
+pub const BUS_MAX_PUBLISHERS: usize = 1;
+pub const BUS_MAX_SUBSCRIBERS: usize = 4;
+pub const BUS_BUFFER: usize = 4;
+pub const BUS_MAX_NODES: usize = 8;

@@ -47,6 +47,14 @@ pub fn python() -> String {
     s.push_str("A slice payload (point cloud, occupancy cells) is `iox2.Slice[T]`: see clients/python/README.md.\n\"\"\"\n\n");
     s.push_str("import ctypes\n\n");
     s.push_str(&format!("K_MAX = {}\n", crate::limits::K_MAX));
+    s.push_str("# Every service of a run is created with these (open_or_create with the same, or open).\n");
+    {
+        use crate::limits::*;
+        s.push_str(&format!(
+            "MAX_PUBLISHERS, MAX_SUBSCRIBERS, SUBSCRIBER_MAX_BUFFER_SIZE, MAX_NODES, HISTORY_SIZE = {}, {}, {}, {}, 0\n",
+            BUS_MAX_PUBLISHERS, BUS_MAX_SUBSCRIBERS, BUS_BUFFER, BUS_MAX_NODES
+        ));
+    }
     s.push_str("# Trace.stamps_ns indices.\n");
     for st in crate::Stamp::ALL {
         s.push_str(&format!("STAMP_{} = {}\n", st.name().to_uppercase(), st as usize));
@@ -96,6 +104,18 @@ pub fn c() -> String {
         "#else\n#define GMIPC_STATIC_ASSERT _Static_assert\n#define GMIPC_ALIGNOF _Alignof\n#endif\n\n",
     );
     s.push_str(&format!("#define GMIPC_K_MAX {}\n", crate::limits::K_MAX));
+    {
+        use crate::limits::*;
+        s.push_str("/* Every service of a run is created with these limits (history 0). */\n");
+        for (name, v) in [
+            ("MAX_PUBLISHERS", BUS_MAX_PUBLISHERS),
+            ("MAX_SUBSCRIBERS", BUS_MAX_SUBSCRIBERS),
+            ("SUBSCRIBER_MAX_BUFFER_SIZE", BUS_BUFFER),
+            ("MAX_NODES", BUS_MAX_NODES),
+        ] {
+            s.push_str(&format!("#define GMIPC_BUS_{name} {v}\n"));
+        }
+    }
     for st in crate::Stamp::ALL {
         s.push_str(&format!("#define GMIPC_STAMP_{} {}\n", st.name().to_uppercase(), st as usize));
     }

@@ -93,10 +93,10 @@ impl Bus {
 }
 
 /// Pub-sub limits shared by both ends of every channel (both must open the service alike).
-pub(crate) const MAX_PUBLISHERS: usize = 1;
-pub(crate) const MAX_SUBSCRIBERS: usize = 4;
-pub(crate) const BUFFER: usize = 4;
-pub(crate) const MAX_NODES: usize = 8;
+pub(crate) use shared_types::limits::{
+    BUS_BUFFER as BUFFER, BUS_MAX_NODES as MAX_NODES, BUS_MAX_PUBLISHERS as MAX_PUBLISHERS,
+    BUS_MAX_SUBSCRIBERS as MAX_SUBSCRIBERS,
+};
 
 /// The limits every service of a run is created with (event services: `max_nodes` notifiers
 /// and listeners), for clients in other languages that open them (run.json states them).
