@@ -110,3 +110,18 @@ fn a_recorded_run_holds_every_channel_once_per_step_with_the_values_of_steps_csv
     assert!(drawn.iter().any(|&n| n > 0), "no step served an ellipse: {drawn:?}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_bad_run_id_is_named_before_any_stage_starts() {
+    let out = std::env::temp_dir().join(format!("gmipc-record-badid-{}", std::process::id()));
+    let o = Command::new(gmipc())
+        .args(["run", "--run-id", "my/run", "--steps", "5", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--run-id") && err.contains("'/'"), "{err}");
+    assert!(!out.join("run.json").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
