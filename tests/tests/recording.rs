@@ -115,7 +115,7 @@ fn a_recorded_run_holds_every_channel_once_per_step_with_the_values_of_steps_csv
 fn a_bad_run_id_is_named_before_any_stage_starts() {
     let out = std::env::temp_dir().join(format!("gmipc-record-badid-{}", std::process::id()));
     let o = Command::new(gmipc())
-        .args(["run", "--run-id", "my/run", "--steps", "5", "--out"])
+        .args(["run", "--scenario", "chair", "--run-id", "my/run", "--steps", "5", "--out"])
         .arg(&out)
         .output()
         .unwrap();
