@@ -101,7 +101,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         "gmipc run {run_id}: {} seed {}, ipc {}, {} (compute: {})",
         p.scene.scenario,
         p.scene.seed,
-        p.provider,
+        ipc_label(&args, &p),
         if args.realtime { "real time" } else { "lockstep" },
         s.adapter
     );
@@ -292,6 +292,14 @@ fn spawn(args: &Args, p: &Prepared, run_id: &str) -> Result<Spawned, Failure> {
     Ok(s)
 }
 
+/// What serves the mixtures: the provider, or the replacement stage's command.
+fn ipc_label(args: &Args, p: &Prepared) -> String {
+    match args.stages.iter().any(|s| s.starts_with("ipc=")) {
+        true => format!("stage {}", p.stages["ipc"].join(" ")),
+        false => p.provider.clone(),
+    }
+}
+
 /// Writes run.json: the run id, every service with its types, the limits, the stages.
 fn announce(args: &Args, p: &Prepared, run_id: &str, running: &[Stage]) -> Result<(), Failure> {
     let mut info = runinfo::RunInfo::new(run_id, args.realtime, &p.scene.scenario, p.scene.seed);
@@ -367,7 +375,7 @@ fn summarise(
     let stamps = latency::parse_stamps(&steps);
     let table = latency::table(&stamps, !args.realtime);
     let stat = |name: &str| table.iter().find(|r| r.name == name).and_then(|r| Quantiles::of(&r.values));
-    let provider = &p.provider;
+    let provider = &ipc_label(args, p);
     let summary = RunSummary {
         scenario: p.scene.scenario.clone(),
         seed: p.scene.seed,
