@@ -53,7 +53,7 @@ pub struct Args {
     /// schema names (open it in Foxglove: File > Open local file).
     #[arg(long)]
     record: bool,
-    /// With --record: keep every N-th point cloud (a cloud is about 200 kB; the other channels
+    /// With --record: keep every N-th point cloud (a cloud is about 140 kB of JSON; the other channels
     /// keep every step).
     #[arg(long, value_name = "N", default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
     record_cloud_every: u64,
