@@ -27,29 +27,43 @@ def node(run_id, name):
     )
 
 
-def pubsub(node, run_id, topic, payload, header=None):
-    """The service of TOPIC: `payload` a ctypes type, or iox2.Slice[T] for a slice topic."""
-    b = node.service_builder(iox2.ServiceName.new(f"gmipc/{run_id}/{topic}")).publish_subscribe(payload)
+def service_name(run_id, topic):
+    """The name of TOPIC's service in a run (run.json lists them as "service")."""
+    return f"gmipc/{run_id}/{topic}"
+
+
+def pubsub(node, name, payload, header=None, limits=None):
+    """Opens (or creates) the publish-subscribe service NAME: `payload` a ctypes type, or
+    iox2.Slice[T] for a slice topic; `limits` run.json's "limits" (default: gmipc_types')."""
+    lim = limits or {
+        "max_publishers": g.MAX_PUBLISHERS,
+        "max_subscribers": g.MAX_SUBSCRIBERS,
+        "subscriber_max_buffer_size": g.SUBSCRIBER_MAX_BUFFER_SIZE,
+        "max_nodes": g.MAX_NODES,
+        "history_size": g.HISTORY_SIZE,
+    }
+    b = node.service_builder(iox2.ServiceName.new(name)).publish_subscribe(payload)
     if header is not None:
         b = b.user_header(header)
     return (
-        b.max_publishers(g.MAX_PUBLISHERS)
-        .max_subscribers(g.MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(g.SUBSCRIBER_MAX_BUFFER_SIZE)
-        .max_nodes(g.MAX_NODES)
-        .history_size(g.HISTORY_SIZE)
+        b.max_publishers(lim["max_publishers"])
+        .max_subscribers(lim["max_subscribers"])
+        .subscriber_max_buffer_size(lim["subscriber_max_buffer_size"])
+        .max_nodes(lim["max_nodes"])
+        .history_size(lim["history_size"])
         .open_or_create()
     )
 
 
-def event(node, run_id, topic):
-    """The wake-up event service of TOPIC."""
+def event(node, name, limits=None):
+    """Opens (or creates) the wake-up event service NAME (run.json: a service's "event")."""
+    nodes = (limits or {}).get("event_max_listeners", g.MAX_NODES)
     return (
-        node.service_builder(iox2.ServiceName.new(f"gmipc/{run_id}/{topic}/wake"))
+        node.service_builder(iox2.ServiceName.new(name))
         .event()
-        .max_nodes(g.MAX_NODES)
-        .max_notifiers(g.MAX_NODES)
-        .max_listeners(g.MAX_NODES)
+        .max_nodes(nodes)
+        .max_notifiers(nodes)
+        .max_listeners(nodes)
         .open_or_create()
     )
 

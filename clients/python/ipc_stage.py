@@ -77,11 +77,13 @@ def main():
     a = p.parse_args()
     stop = bus.Stop()
     n = bus.node(a.run_id, "ipc-python")
-    maps = bus.pubsub(n, a.run_id, "occupancy", iox2.Slice[ctypes.c_uint8], g.OccupancyHeader)
+    # A stage starts before run.json is written: the names and limits are the fixed ones.
+    occupancy, mixture = bus.service_name(a.run_id, "occupancy"), bus.service_name(a.run_id, "mixture")
+    maps = bus.pubsub(n, occupancy, iox2.Slice[ctypes.c_uint8], g.OccupancyHeader)
     maps_sub = maps.subscriber_builder().create()
-    maps_wake = bus.event(n, a.run_id, "occupancy").listener_builder().create()
-    mix_pub = bus.pubsub(n, a.run_id, "mixture", g.Mixture).publisher_builder().create()
-    mix_wake = bus.event(n, a.run_id, "mixture").notifier_builder().create()
+    maps_wake = bus.event(n, occupancy + "/wake").listener_builder().create()
+    mix_pub = bus.pubsub(n, mixture, g.Mixture).publisher_builder().create()
+    mix_wake = bus.event(n, mixture + "/wake").notifier_builder().create()
     print("ready", flush=True)
     served = 0
     while not stop.requested:

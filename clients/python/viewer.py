@@ -32,11 +32,15 @@ def main():
     assert topics["mixture"]["payload"]["size"] == ctypes.sizeof(g.Mixture)
     stop = bus.Stop()
     n = bus.node(run_id, f"viewer-{int(time.time() * 1000) % 100000}")
-    mixtures = bus.pubsub(n, run_id, "mixture", g.Mixture).subscriber_builder().create()
-    wake = bus.event(n, run_id, "mixture").listener_builder().create()
+    lim = info["limits"]
+    mix = topics["mixture"]
+    mixtures = bus.pubsub(n, mix["service"], g.Mixture, limits=lim).subscriber_builder().create()
+    wake = bus.event(n, mix["event"], limits=lim).listener_builder().create()
     clouds = None
     if a.clouds:
-        clouds = bus.pubsub(n, run_id, "point_cloud", iox2.Slice[g.Point], g.CloudHeader).subscriber_builder().create()
+        c = topics["point_cloud"]
+        assert (c["payload"]["type_name"], c["user_header"]["type_name"]) == (g.Point.type_name(), g.CloudHeader.type_name())
+        clouds = bus.pubsub(n, c["service"], iox2.Slice[g.Point], g.CloudHeader, limits=lim).subscriber_builder().create()
     print(f"run {run_id} ({info['mode']}, {info['scenario']} seed {info['seed']}): mixtures as they arrive", flush=True)
     seen, last = 0, time.monotonic()
     while not stop.requested and (a.count == 0 or seen < a.count):
