@@ -18,11 +18,12 @@
 #endif
 
 #define GMIPC_K_MAX 8
-/* Every service of a run is created with these limits (history 0). */
+/* Every service of a run is created with these limits. */
 #define GMIPC_BUS_MAX_PUBLISHERS 1
 #define GMIPC_BUS_MAX_SUBSCRIBERS 4
 #define GMIPC_BUS_SUBSCRIBER_MAX_BUFFER_SIZE 4
 #define GMIPC_BUS_MAX_NODES 8
+#define GMIPC_BUS_HISTORY_SIZE 0
 #define GMIPC_STAMP_SIM_PUBLISH 0
 #define GMIPC_STAMP_PERCEPTION_RECEIVE 1
 #define GMIPC_STAMP_PERCEPTION_PUBLISH 2

@@ -1,6 +1,8 @@
 //! Tables I-IV of the paper as Markdown and CSV from `gmipc reproduce`'s JSON files, our figures
 //! next to the paper's, and bar charts of the headline columns.
 
+use std::cell::RefCell;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use gmipc_eval::charts::{Scale, grouped_bars};
@@ -78,35 +80,56 @@ fn cell(v: Option<f64>, digits: usize) -> String {
 }
 
 /// The evaluation files of `gmipc reproduce` (DIR/NAME/validity.json, nav.json,
-/// confidence.json, NAME as "gm-ipc-mixed"), each read into its report type. A missing file is a
-/// job that did not run (its cells print "-"); a file that does not parse is reported.
+/// confidence.json, NAME as "gm-ipc-mixed"), each read into its report type once (the tables
+/// and the figures ask for the same files). A missing file is a job that did not run (its cells
+/// print "-"); a file that does not parse is reported, once.
 pub struct Evaluations {
     dir: PathBuf,
+    validity: Cache<ValidityReport>,
+    nav: Cache<NavReport>,
+    confidence: Cache<ConfidenceReport>,
 }
+
+type Cache<T> = RefCell<BTreeMap<String, Option<T>>>;
 
 impl Evaluations {
     pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
+        Self {
+            dir: dir.to_path_buf(),
+            validity: Cache::default(),
+            nav: Cache::default(),
+            confidence: Cache::default(),
+        }
     }
 
-    fn read<T: serde::de::DeserializeOwned>(&self, name: &str, file: &str) -> Option<T> {
-        let path = self.dir.join(name).join(file);
-        if !path.exists() {
-            return None;
+    fn read<T: serde::de::DeserializeOwned + Clone>(
+        &self,
+        cache: &Cache<T>,
+        name: &str,
+        file: &str,
+    ) -> Option<T> {
+        if let Some(hit) = cache.borrow().get(name) {
+            return hit.clone();
         }
-        report::read(&path).map_err(|e| eprintln!("warning: {e}; its cells print \"-\"")).ok()
+        let path = self.dir.join(name).join(file);
+        let got = match path.exists() {
+            false => None,
+            true => report::read(&path).map_err(|e| eprintln!("warning: {e}; its cells print \"-\"")).ok(),
+        };
+        cache.borrow_mut().insert(name.to_owned(), got.clone());
+        got
     }
 
     pub fn validity(&self, name: &str) -> Option<ValidityReport> {
-        self.read(name, "validity.json")
+        self.read(&self.validity, name, "validity.json")
     }
 
     pub fn nav(&self, name: &str) -> Option<NavReport> {
-        self.read(name, "nav.json")
+        self.read(&self.nav, name, "nav.json")
     }
 
     pub fn confidence(&self, name: &str) -> Option<ConfidenceReport> {
-        self.read(name, "confidence.json")
+        self.read(&self.confidence, name, "confidence.json")
     }
 }
 

@@ -26,3 +26,4 @@ pub const BUS_MAX_PUBLISHERS: usize = 1;
 pub const BUS_MAX_SUBSCRIBERS: usize = 4;
 pub const BUS_BUFFER: usize = 4;
 pub const BUS_MAX_NODES: usize = 8;
+pub const BUS_HISTORY_SIZE: usize = 0;

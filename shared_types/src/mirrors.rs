@@ -51,8 +51,8 @@ pub fn python() -> String {
     {
         use crate::limits::*;
         s.push_str(&format!(
-            "MAX_PUBLISHERS, MAX_SUBSCRIBERS, SUBSCRIBER_MAX_BUFFER_SIZE, MAX_NODES, HISTORY_SIZE = {}, {}, {}, {}, 0\n",
-            BUS_MAX_PUBLISHERS, BUS_MAX_SUBSCRIBERS, BUS_BUFFER, BUS_MAX_NODES
+            "MAX_PUBLISHERS, MAX_SUBSCRIBERS, SUBSCRIBER_MAX_BUFFER_SIZE, MAX_NODES, HISTORY_SIZE = {}, {}, {}, {}, {}\n",
+            BUS_MAX_PUBLISHERS, BUS_MAX_SUBSCRIBERS, BUS_BUFFER, BUS_MAX_NODES, BUS_HISTORY_SIZE
         ));
     }
     s.push_str("# Trace.stamps_ns indices.\n");
@@ -65,7 +65,8 @@ pub fn python() -> String {
     s.push_str("# The topics of a run: the service is f\"gmipc/{run_id}/{topic}\", its wake-up event the same + \"/wake\".\n");
     let topics: Vec<String> = Topic::ALL.iter().map(|t| format!("\"{}\"", t.as_str())).collect();
     s.push_str(&format!("TOPICS = [{}]\n", topics.join(", ")));
-    for l in all() {
+    let layouts = all();
+    for l in &layouts {
         s.push_str(&format!("\n\nclass {}(ctypes.Structure):\n", l.name));
         s.push_str(&format!(
             "    \"\"\"{}: {} bytes, alignment {}.\"\"\"\n\n",
@@ -81,7 +82,7 @@ pub fn python() -> String {
         s.push_str(&format!("        return \"{}\"\n", l.wire.type_name));
     }
     s.push_str("\n\nALL = [");
-    s.push_str(&all().iter().map(|l| l.name).collect::<Vec<_>>().join(", "));
+    s.push_str(&layouts.iter().map(|l| l.name).collect::<Vec<_>>().join(", "));
     s.push_str("]\n");
     s
 }
@@ -106,12 +107,13 @@ pub fn c() -> String {
     s.push_str(&format!("#define GMIPC_K_MAX {}\n", crate::limits::K_MAX));
     {
         use crate::limits::*;
-        s.push_str("/* Every service of a run is created with these limits (history 0). */\n");
+        s.push_str("/* Every service of a run is created with these limits. */\n");
         for (name, v) in [
             ("MAX_PUBLISHERS", BUS_MAX_PUBLISHERS),
             ("MAX_SUBSCRIBERS", BUS_MAX_SUBSCRIBERS),
             ("SUBSCRIBER_MAX_BUFFER_SIZE", BUS_BUFFER),
             ("MAX_NODES", BUS_MAX_NODES),
+            ("HISTORY_SIZE", BUS_HISTORY_SIZE),
         ] {
             s.push_str(&format!("#define GMIPC_BUS_{name} {v}\n"));
         }

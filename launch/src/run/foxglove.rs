@@ -106,9 +106,8 @@ pub fn schema(name: &str) -> Option<Value> {
     Some(s)
 }
 
-/// Simulated time of step `seq` as foxglove's Time.
-pub fn stamp(seq: u64, dt: f64) -> Value {
-    let ns = (seq as f64 * dt * 1e9).round() as u64;
+/// Nanoseconds as foxglove's Time.
+pub fn stamp(ns: u64) -> Value {
     json!({ "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 })
 }
 
@@ -162,24 +161,6 @@ fn loop_line(points: &[[f64; 2]], rgba: [f64; 4], thickness: f64) -> Value {
     })
 }
 
-/// The boundary of a 95 % (tau) ellipse of a 2 x 2 covariance, `n` points.
-pub fn ellipse_points(mean: [f64; 2], cov: [f64; 3], tau: f64, n: usize) -> Vec<[f64; 2]> {
-    let [a, b, c] = cov;
-    // Eigen-decomposition of [[a, b], [b, c]].
-    let (m, d) = ((a + c) / 2.0, (((a - c) / 2.0).powi(2) + b * b).sqrt());
-    let (l1, l2) = ((m + d).max(0.0), (m - d).max(0.0));
-    let angle = 0.5 * (2.0 * b).atan2(a - c);
-    let (s, co) = angle.sin_cos();
-    let (r1, r2) = ((tau * l1).sqrt(), (tau * l2).sqrt());
-    (0..n)
-        .map(|k| {
-            let t = k as f64 / n as f64 * std::f64::consts::TAU;
-            let (u, v) = (r1 * t.cos(), r2 * t.sin());
-            [mean[0] + co * u - s * v, mean[1] + s * u + co * v]
-        })
-        .collect()
-}
-
 /// One entity per served component (its 95 % ellipse, purple) and one for the true footprints
 /// (yellow), each replacing the previous step's (same ids, lifetime 0 = until replaced).
 pub fn scene_update(
@@ -224,7 +205,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_schema_we_write_is_known_and_an_ellipse_is_where_its_covariance_says() {
+    fn every_schema_we_write_is_known_and_times_split_into_seconds() {
         for name in
             ["foxglove.PointCloud", "foxglove.Grid", "foxglove.SceneUpdate", "foxglove.FrameTransforms"]
         {
@@ -233,16 +214,6 @@ mod tests {
             assert_eq!(s["type"], "object");
         }
         assert!(schema("foxglove.Nothing").is_none());
-        // A 2 x 0.5 m axis-aligned covariance turned 90 degrees: long along y.
-        let pts = ellipse_points([1.0, 2.0], [0.25, 0.0, 4.0], 1.0, 64);
-        let (dx, dy) =
-            pts.iter().fold((0f64, 0f64), |(x, y), p| (x.max((p[0] - 1.0).abs()), y.max((p[1] - 2.0).abs())));
-        assert!((dx - 0.5).abs() < 1e-6 && (dy - 2.0).abs() < 1e-6, "{dx} {dy}");
-        // Each point on the boundary: Mahalanobis distance 1.
-        for p in &pts {
-            let m = (p[0] - 1.0).powi(2) / 0.25 + (p[1] - 2.0).powi(2) / 4.0;
-            assert!((m - 1.0).abs() < 1e-9, "{m}");
-        }
-        assert_eq!(stamp(15, 0.1), json!({ "sec": 1, "nsec": 500_000_000 }));
+        assert_eq!(stamp(1_500_000_000), json!({ "sec": 1, "nsec": 500_000_000 }));
     }
 }

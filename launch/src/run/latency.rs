@@ -7,14 +7,27 @@ use crate::bench::percentiles;
 /// One row's stamps (ns, 0 = missing), in `Stamp` order.
 pub type Stamps = [u64; Stamp::COUNT];
 
-pub fn parse_stamps(steps: &[gmipc_sim::record::CsvStep]) -> Vec<Stamps> {
-    steps.iter().map(|s| s.stamps_ns).collect()
-}
-
-fn span(s: &Stamps, a: Stamp, b: Stamp) -> Option<f64> {
+/// Milliseconds from stamp `a` to stamp `b` of one step, if both were stamped and in order.
+pub fn span(s: &Stamps, a: Stamp, b: Stamp) -> Option<f64> {
     let (x, y) = (s[a as usize], s[b as usize]);
     (x > 0 && y >= x).then(|| (y - x) as f64 / 1e6)
 }
+
+/// Every stage's compute, every hop and the loop, by name: the rows of the latency table after
+/// the sim's own, and the recording's /latency channel.
+pub const SPANS: [(&str, Stamp, Stamp); 8] = {
+    use Stamp::*;
+    [
+        ("perception", PerceptionReceive, PerceptionPublish),
+        ("ipc", IpcReceive, IpcPublish),
+        ("planner", PlannerReceive, PlannerPublish),
+        ("hop sim->perception", SimPublish, PerceptionReceive),
+        ("hop perception->ipc", PerceptionPublish, IpcReceive),
+        ("hop ipc->planner", IpcPublish, PlannerReceive),
+        ("hop planner->sim", PlannerPublish, SimReceive),
+        ("end_to_end", SimPublish, SimReceive),
+    ]
+};
 
 pub struct Row {
     pub name: &'static str,
@@ -23,35 +36,28 @@ pub struct Row {
 
 /// Rows of the latency table. `sim_compute` only makes sense in lockstep (in real time the
 /// sim sleeps between steps).
-pub fn table(stamps: &[Stamps], sim_compute: bool) -> Vec<Row> {
+pub fn table(steps: &[gmipc_sim::record::CsvStep], sim_compute: bool) -> Vec<Row> {
     use Stamp::*;
-    let collect = |a: Stamp, b: Stamp| stamps.iter().filter_map(|s| span(s, a, b)).collect::<Vec<_>>();
+    let collect =
+        |a: Stamp, b: Stamp| steps.iter().filter_map(|s| span(&s.stamps_ns, a, b)).collect::<Vec<_>>();
     let sim = if sim_compute {
         // From receiving step k's command to publishing step k+1: stepping and ray casting.
-        stamps
+        steps
             .windows(2)
             .filter_map(|w| {
-                let (got, next) = (w[0][SimReceive as usize], w[1][SimPublish as usize]);
+                let (got, next) = (w[0].stamps_ns[SimReceive as usize], w[1].stamps_ns[SimPublish as usize]);
                 (got > 0 && next >= got).then(|| (next - got) as f64 / 1e6)
             })
             .collect()
     } else {
         Vec::new()
     };
-    vec![
-        Row { name: "sim", values: sim },
-        Row { name: "perception", values: collect(PerceptionReceive, PerceptionPublish) },
-        Row { name: "ipc", values: collect(IpcReceive, IpcPublish) },
-        Row { name: "planner", values: collect(PlannerReceive, PlannerPublish) },
-        Row { name: "hop sim->perception", values: collect(SimPublish, PerceptionReceive) },
-        Row { name: "hop perception->ipc", values: collect(PerceptionPublish, IpcReceive) },
-        Row { name: "hop ipc->planner", values: collect(IpcPublish, PlannerReceive) },
-        Row { name: "hop planner->sim", values: collect(PlannerPublish, SimReceive) },
-        Row { name: "end_to_end", values: collect(SimPublish, SimReceive) },
-    ]
+    std::iter::once(Row { name: "sim", values: sim })
+        .chain(SPANS.iter().map(|&(name, a, b)| Row { name, values: collect(a, b) }))
+        .collect()
 }
 
-/// p50 / p90 / p99 / max of `values` as JSON; null for none.
+/// The latency table on stdout: p50 / p90 / p99 / max and the count of each row.
 pub fn print(rows: &[Row]) {
     println!(
         "latency per control step (ms)   {:>8} {:>8} {:>8} {:>8} {:>6}",

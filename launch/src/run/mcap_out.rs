@@ -10,10 +10,10 @@ use std::path::Path;
 use gmipc_sim::Scene;
 use gmipc_sim::record::CsvStep;
 use serde_json::{Value, json};
-use shared_types::{Mixture, Stamp};
+use shared_types::Mixture;
 
-use super::foxglove;
 use super::recorder::Recording;
+use super::{foxglove, latency};
 
 /// Topic, schema name: every channel of the file, in the order written.
 pub const CHANNELS: [(&str, &str); 6] = [
@@ -33,6 +33,11 @@ pub struct Written {
     pub messages: BTreeMap<&'static str, u64>,
 }
 
+/// The JSON key of a latency span ("hop sim->perception" -> "hop_sim_to_perception_ms").
+fn latency_key(span: &str) -> String {
+    format!("{}_ms", span.replace("->", "_to_").replace(' ', "_"))
+}
+
 fn plot_schema(name: &str) -> Value {
     let n = json!({ "type": "number" });
     let props: Value = match name {
@@ -40,18 +45,16 @@ fn plot_schema(name: &str) -> Value {
             "seq": n, "vx": n, "vy": n, "speed": n, "gamma": n, "status": { "type": "string" },
             "components": n, "qp_iterations": n, "solver_iterations": n, "solve_ms": n,
         }),
-        _ => json!({
-            "seq": n, "perception_ms": n, "ipc_ms": n, "planner_ms": n, "end_to_end_ms": n,
-            "hop_sim_to_perception_ms": n, "hop_perception_to_ipc_ms": n, "hop_ipc_to_planner_ms": n,
-        }),
+        _ => {
+            let mut p = serde_json::Map::new();
+            p.insert("seq".into(), n.clone());
+            for (span, _, _) in latency::SPANS {
+                p.insert(latency_key(span), json!({ "type": ["number", "null"] }));
+            }
+            Value::Object(p)
+        }
     };
     json!({ "title": name, "type": "object", "properties": props })
-}
-
-/// The stamps' span in ms, null where a stamp is missing.
-fn span(s: &CsvStep, from: Stamp, to: Stamp) -> Value {
-    let (a, b) = (s.stamps_ns[from as usize], s.stamps_ns[to as usize]);
-    if a == 0 || b < a { Value::Null } else { json!((b - a) as f64 / 1e6) }
 }
 
 fn command(s: &CsvStep) -> Value {
@@ -63,28 +66,18 @@ fn command(s: &CsvStep) -> Value {
     })
 }
 
+/// Each span of the step in ms (null where a stamp is missing).
 fn latency(s: &CsvStep) -> Value {
-    use Stamp::*;
-    json!({
-        "seq": s.seq,
-        "perception_ms": span(s, PerceptionReceive, PerceptionPublish),
-        "ipc_ms": span(s, IpcReceive, IpcPublish),
-        "planner_ms": span(s, PlannerReceive, PlannerPublish),
-        "end_to_end_ms": span(s, SimPublish, SimReceive),
-        "hop_sim_to_perception_ms": span(s, SimPublish, PerceptionReceive),
-        "hop_perception_to_ipc_ms": span(s, PerceptionPublish, IpcReceive),
-        "hop_ipc_to_planner_ms": span(s, IpcPublish, PlannerReceive),
-    })
+    let mut v = serde_json::Map::new();
+    v.insert("seq".into(), json!(s.seq));
+    for (span, a, b) in latency::SPANS {
+        v.insert(latency_key(span), json!(latency::span(&s.stamps_ns, a, b)));
+    }
+    Value::Object(v)
 }
 
 fn ellipses(m: &Mixture, tau: f64) -> Vec<Vec<[f64; 2]>> {
-    m.components[..(m.count as usize).min(m.components.len())]
-        .iter()
-        .map(|c| {
-            let cov = c.cov.map(f64::from);
-            foxglove::ellipse_points([c.mean[0] as f64, c.mean[1] as f64], cov, tau, 48)
-        })
-        .collect()
+    m.active().iter().map(|c| gmipc_planner::Ellipse::from_component(c, tau, 0.0).boundary(48)).collect()
 }
 
 /// Writes `path` (atomically: a reader never sees half a file).
@@ -113,41 +106,44 @@ pub fn write(
     let footprints: Vec<[[f64; 2]; 4]> =
         scene.obstacles.iter().flat_map(|o| o.footprint()).map(|r| r.corners()).collect();
     let mut out = Written::default();
-    let mut put = |w: &mut mcap::Writer<Cursor<Vec<u8>>>, topic: &'static str, seq: u64, msg: &Value| {
-        let ns = (seq as f64 * dt * 1e9).round() as u64;
-        let header = mcap::records::MessageHeader {
-            channel_id: ids[topic],
-            sequence: seq as u32,
-            log_time: ns,
-            publish_time: ns,
+    let mut put =
+        |w: &mut mcap::Writer<Cursor<Vec<u8>>>, topic: &'static str, seq: u64, ns: u64, msg: &Value| {
+            let header = mcap::records::MessageHeader {
+                channel_id: ids[topic],
+                sequence: seq as u32,
+                log_time: ns,
+                publish_time: ns,
+            };
+            *out.messages.entry(topic).or_default() += 1;
+            w.write_to_known_channel(&header, msg.to_string().as_bytes()).map_err(err)
         };
-        *out.messages.entry(topic).or_default() += 1;
-        w.write_to_known_channel(&header, msg.to_string().as_bytes()).map_err(err)
-    };
     let clouds: BTreeMap<u64, &Vec<[f32; 3]>> = rec.clouds.iter().map(|(s, c)| (*s, c)).collect();
     let maps: BTreeMap<u64, &Vec<u8>> = rec.maps.iter().map(|(s, c)| (*s, c)).collect();
     let mixtures: BTreeMap<u64, &Mixture> = rec.mixtures.iter().map(|m| (m.trace.seq, m)).collect();
     let most = rec.mixtures.iter().map(|m| m.count as usize).max().unwrap_or(0);
     for s in steps {
-        let t = foxglove::stamp(s.seq, dt);
+        // Simulated time: the step times dt.
+        let ns = (s.seq as f64 * dt * 1e9).round() as u64;
+        let t = foxglove::stamp(ns);
         if let Some(c) = clouds.get(&s.seq) {
-            put(&mut w, "/camera/points", s.seq, &foxglove::point_cloud(&t, c))?;
+            put(&mut w, "/camera/points", s.seq, ns, &foxglove::point_cloud(&t, c))?;
         }
         if let (Some(cells), Some(grid)) = (maps.get(&s.seq), rec.grid.as_ref()) {
-            put(&mut w, "/map", s.seq, &foxglove::grid(&t, grid, cells))?;
+            put(&mut w, "/map", s.seq, ns, &foxglove::grid(&t, grid, cells))?;
         }
         if let Some(m) = mixtures.get(&s.seq) {
             put(
                 &mut w,
                 "/ipc/ellipses",
                 s.seq,
+                ns,
                 &foxglove::scene_update(&t, &ellipses(m, tau), &footprints, most),
             )?;
         }
         let tf = foxglove::transforms(&t, s.position, s.heading, config.camera.mount_height);
-        put(&mut w, "/tf", s.seq, &tf)?;
-        put(&mut w, "/planner/command", s.seq, &command(s))?;
-        put(&mut w, "/latency", s.seq, &latency(s))?;
+        put(&mut w, "/tf", s.seq, ns, &tf)?;
+        put(&mut w, "/planner/command", s.seq, ns, &command(s))?;
+        put(&mut w, "/latency", s.seq, ns, &latency(s))?;
     }
     w.finish().map_err(err)?;
     let bytes = w.into_inner().into_inner();

@@ -372,8 +372,7 @@ fn summarise(
         .and_then(|b| serde_json::from_slice(&b).ok())
         .ok_or_else(|| Failure::runtime(format!("the sim wrote no readable {}", sim_path.display())))?;
     let steps = read_steps_csv(&csv).map_err(Failure::runtime)?;
-    let stamps = latency::parse_stamps(&steps);
-    let table = latency::table(&stamps, !args.realtime);
+    let table = latency::table(&steps, !args.realtime);
     let stat = |name: &str| table.iter().find(|r| r.name == name).and_then(|r| Quantiles::of(&r.values));
     let provider = &ipc_label(args, p);
     let summary = RunSummary {

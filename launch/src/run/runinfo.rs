@@ -3,6 +3,9 @@
 //! public interface"). Rewritten once the sim's pid is known.
 
 use serde::Serialize;
+use shared_types::limits::{
+    BUS_BUFFER, BUS_HISTORY_SIZE, BUS_MAX_NODES, BUS_MAX_PUBLISHERS, BUS_MAX_SUBSCRIBERS,
+};
 use shared_types::services::{Topic, Wire, event_name, service_name};
 
 #[derive(Debug, Serialize)]
@@ -55,7 +58,6 @@ pub struct StageInfo {
 
 impl RunInfo {
     pub fn new(run_id: &str, realtime: bool, scenario: &str, seed: u64) -> Self {
-        let l = gmipc_bus::LIMITS;
         RunInfo {
             run_id: run_id.to_owned(),
             mode: if realtime { "realtime" } else { "lockstep" },
@@ -77,13 +79,13 @@ impl RunInfo {
                 })
                 .collect(),
             limits: Limits {
-                max_publishers: l.max_publishers,
-                max_subscribers: l.max_subscribers,
-                subscriber_max_buffer_size: l.buffer,
-                max_nodes: l.max_nodes,
-                history_size: 0,
-                event_max_notifiers: l.max_nodes,
-                event_max_listeners: l.max_nodes,
+                max_publishers: BUS_MAX_PUBLISHERS,
+                max_subscribers: BUS_MAX_SUBSCRIBERS,
+                subscriber_max_buffer_size: BUS_BUFFER,
+                max_nodes: BUS_MAX_NODES,
+                history_size: BUS_HISTORY_SIZE,
+                event_max_notifiers: BUS_MAX_NODES,
+                event_max_listeners: BUS_MAX_NODES,
             },
             stages: Vec::new(),
         }

@@ -16,6 +16,6 @@ mod wake;
 
 pub use bell::{Bell, BellListener};
 pub use error::BusError;
-pub use node::{Bus, Cleanup, LIMITS, Limits};
+pub use node::{Bus, Cleanup};
 pub use pubsub::{Publisher, Received, Subscriber};
 pub use slice::{ReceivedSlice, SendStamps, SlicePublisher, SliceSubscriber, SlotWriter};

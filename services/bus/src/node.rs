@@ -92,40 +92,20 @@ impl Bus {
     }
 }
 
-/// Pub-sub limits shared by both ends of every channel (both must open the service alike).
-pub(crate) use shared_types::limits::{
-    BUS_BUFFER as BUFFER, BUS_MAX_NODES as MAX_NODES, BUS_MAX_PUBLISHERS as MAX_PUBLISHERS,
-    BUS_MAX_SUBSCRIBERS as MAX_SUBSCRIBERS,
-};
-
-/// The limits every service of a run is created with (event services: `max_nodes` notifiers
-/// and listeners), for clients in other languages that open them (run.json states them).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Limits {
-    pub max_publishers: usize,
-    pub max_subscribers: usize,
-    /// The most samples a subscriber holds before the oldest is overwritten.
-    pub buffer: usize,
-    pub max_nodes: usize,
-}
-
-pub const LIMITS: Limits = Limits {
-    max_publishers: MAX_PUBLISHERS,
-    max_subscribers: MAX_SUBSCRIBERS,
-    buffer: BUFFER,
-    max_nodes: MAX_NODES,
+use shared_types::limits::{
+    BUS_BUFFER, BUS_HISTORY_SIZE, BUS_MAX_NODES, BUS_MAX_PUBLISHERS, BUS_MAX_SUBSCRIBERS,
 };
 
 /// The limits every publish-subscribe service is created and opened with, fixed-size and slice
-/// alike: a stage opening a service with other limits would be refused by iceoryx2.
+/// alike (shared_types::limits): a stage opening a service with other limits would be refused.
 pub(crate) fn with_limits<P: core::fmt::Debug + IceoryxSend + ?Sized, H: core::fmt::Debug + ZeroCopySend>(
     b: iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service>,
 ) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service> {
-    b.max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(MAX_SUBSCRIBERS)
-        .subscriber_max_buffer_size(BUFFER)
-        .max_nodes(MAX_NODES)
-        .history_size(0)
+    b.max_publishers(BUS_MAX_PUBLISHERS)
+        .max_subscribers(BUS_MAX_SUBSCRIBERS)
+        .subscriber_max_buffer_size(BUS_BUFFER)
+        .max_nodes(BUS_MAX_NODES)
+        .history_size(BUS_HISTORY_SIZE)
 }
 
 static TERMINATED: AtomicBool = AtomicBool::new(false);

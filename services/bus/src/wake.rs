@@ -7,7 +7,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
-use crate::node::{Bus, MAX_NODES, terminated};
+use crate::node::{Bus, terminated};
+use shared_types::limits::BUS_MAX_NODES as MAX_NODES;
 
 /// How often a sleeping receiver looks at the termination flag (SIGINT may not interrupt the
 /// kernel wait): an idle wake-up ten times a second, never a busy loop.

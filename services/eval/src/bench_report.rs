@@ -82,15 +82,15 @@ pub struct ReplayFigures {
     pub scenario: String,
     pub seed: u64,
     pub memory_steps: usize,
-    pub barriers: Median<f64>,
+    pub barriers: Median,
     pub solver_iterations: Tail,
     pub split_ms: ReplaySplit,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Median<T> {
-    pub p50: T,
-    pub max: T,
+pub struct Median {
+    pub p50: f64,
+    pub max: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

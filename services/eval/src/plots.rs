@@ -60,15 +60,7 @@ pub fn scene_plot(scene: &Scene, frame: Option<&Frame>, hfov_deg: f64, robot_rad
 
 fn ellipses(c: &mut Canvas, m: &shared_types::Mixture, tau: f64, width: f64) {
     for comp in m.active() {
-        let e = gmipc_planner::Ellipse::from_component(comp, tau, 0.0);
-        let (s, co) = e.theta.sin_cos();
-        let pts: Vec<[f64; 2]> = (0..64)
-            .map(|k| {
-                let t = k as f64 / 64.0 * std::f64::consts::TAU;
-                let (x, y) = (e.a * t.cos(), e.b * t.sin());
-                [e.center[0] + co * x - s * y, e.center[1] + s * x + co * y]
-            })
-            .collect();
+        let pts = gmipc_planner::Ellipse::from_component(comp, tau, 0.0).boundary(64);
         c.polygon(&pts, PURPLE, width);
     }
 }

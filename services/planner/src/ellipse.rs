@@ -77,6 +77,18 @@ impl Ellipse {
     pub fn area(&self) -> f64 {
         std::f64::consts::PI * self.a * self.b
     }
+
+    /// `n` points on the boundary, evenly spaced in angle (for drawing it).
+    pub fn boundary(&self, n: usize) -> Vec<[f64; 2]> {
+        let (s, co) = self.theta.sin_cos();
+        (0..n)
+            .map(|k| {
+                let t = k as f64 / n as f64 * std::f64::consts::TAU;
+                let (x, y) = (self.a * t.cos(), self.b * t.sin());
+                [self.center[0] + co * x - s * y, self.center[1] + s * x + co * y]
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -93,6 +105,9 @@ mod tests {
         let comp = Component { mean: [1.0, 2.0], cov: cov.map(|v| v as f32), weight: 0.7 };
         let e = Ellipse::from_component(&comp, 1.0, 0.0);
         assert!((e.a - 2.0).abs() < 1e-5 && (e.b - 1.0).abs() < 1e-5, "{e:?}");
+        let ring = e.boundary(48);
+        assert_eq!(ring.len(), 48);
+        assert!(ring.iter().all(|&p| e.h(p).abs() < 1e-9), "every boundary point has h = 0");
         assert!(
             ((e.theta - t + std::f64::consts::PI).rem_euclid(std::f64::consts::PI) - std::f64::consts::PI)
                 .abs()
