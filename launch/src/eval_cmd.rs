@@ -71,6 +71,7 @@ pub fn spec(
 ) -> Result<Spec, Failure> {
     let mut config = load_config(config)?;
     let kind: ProviderKind = model.parse().map_err(Failure::input)?;
+    crate::scene_cmd::serve_config(&mut config, &kind)?;
     let components = match &kind {
         ProviderKind::Model(p) => {
             Some(gmipc_ipc::persist::load_info(p).map_err(Failure::input)?.architecture.components)

@@ -12,6 +12,7 @@ use gmipc_ipc::model::{Architecture, Head};
 use gmipc_ipc::persist::{self, ModelInfo};
 use gmipc_ipc::train::{TrainOptions, train};
 use gmipc_sim::Scenario;
+use shared_types::config::MapSource;
 
 use crate::Failure;
 use crate::scene_cmd::load_config;
@@ -82,6 +83,11 @@ pub struct TrainArgs {
     /// out. Needs data written by a datagen that labels each sample with its obstacle.
     #[arg(long)]
     own_obstacles: bool,
+    /// With --own-obstacles: each obstacle longer than a chair has its samples split in two
+    /// (its two wings, by 2-means), each half allowed one component of every cluster touching
+    /// the obstacle, so a cluster's two components cover one wing each.
+    #[arg(long, requires = "own_obstacles")]
+    split_obstacles: bool,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -150,7 +156,7 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
     if args.out.exists() && !args.force {
         return Err(Failure::input(format!("{} exists; pass --force to replace it", args.out.display())));
     }
-    let config = load_config(&args.config)?;
+    let mut config = load_config(&args.config)?;
     if !(args.noise.is_finite() && (0.0..=1.0).contains(&args.noise)) {
         return Err(Failure::input(format!("--noise {} must be in [0, 1] m/s", args.noise)));
     }
@@ -158,6 +164,12 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         args.driver.parse().map_err(|e| Failure::input(format!("--driver: {e}")))?;
     if driver == gmipc_ipc::ProviderKind::Em {
         return Err(Failure::input("--driver em: use oracle or a model file"));
+    }
+    if let gmipc_ipc::ProviderKind::Model(p) = &driver {
+        // The data is recorded on the maps the driving model reads.
+        if let Some(note) = persist::configure_for(&mut config, p).map_err(Failure::input)? {
+            eprintln!("--driver {note}");
+        }
     }
     let collector = Collector { driver, noise: args.noise };
     let held_out = (args.trials / 5).max(2);
@@ -206,6 +218,7 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         grid_cells: config.grid.cells,
         config_hash: fnv1a(&config.to_toml()),
         splits: infos,
+        map: config.perception.map,
         controller: format!(
             "MPC-CBF planner on {} ellipses, Gaussian exploration noise sd {} m/s per axis, every {STRIDE}nd step with a visible obstacle",
             args.driver, args.noise
@@ -281,8 +294,11 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
 }
 
 /// The splits of every --data directory joined (one grid for all), and the scenarios they hold.
-fn load_training_data(dirs: &[PathBuf]) -> Result<(String, Split, Split, Split), Failure> {
+/// The data of every --data directory: scenario names, the map they were recorded on (all
+/// alike) and the train, validation and calibration splits.
+fn load_training_data(dirs: &[PathBuf]) -> Result<(String, MapSource, Split, Split, Split), Failure> {
     let mut scenarios = Vec::new();
+    let mut map: Option<(MapSource, &PathBuf)> = None;
     let (mut train_split, mut val_split, mut calib_split): (Option<Split>, Option<Split>, Option<Split>) =
         (None, None, None);
     for dir in dirs {
@@ -295,6 +311,18 @@ fn load_training_data(dirs: &[PathBuf]) -> Result<(String, Split, Split, Split),
                     .map_err(|e| Failure::input(format!("{}/manifest.json: {e}", dir.display())))
             })?;
         scenarios.push(manifest.scenario);
+        match map {
+            Some((m, first)) if m != manifest.map => {
+                return Err(Failure::input(format!(
+                    "{} was recorded on {} maps, {} on {} maps: train on data of one kind",
+                    dir.display(),
+                    manifest.map.name(),
+                    first.display(),
+                    m.name()
+                )));
+            }
+            _ => map = Some((manifest.map, dir)),
+        }
         for (slot, name) in
             [(&mut train_split, "train"), (&mut val_split, "val"), (&mut calib_split, "calibration")]
         {
@@ -316,6 +344,7 @@ fn load_training_data(dirs: &[PathBuf]) -> Result<(String, Split, Split, Split),
     let missing = || Failure::input("--data is required");
     Ok((
         scenarios.join("+"),
+        map.map(|(m, _)| m).unwrap_or_default(),
         train_split.ok_or_else(missing)?,
         val_split.ok_or_else(missing)?,
         calib_split.ok_or_else(missing)?,
@@ -359,7 +388,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     // Read first: a bad config or flag fails before any data is read or any training.
     let serving = load_config(&args.config)?;
     let head = check_train_args(&args)?;
-    let (scenario, train_split, val_split, calib_split) = load_training_data(&args.data)?;
+    let (scenario, map, train_split, val_split, calib_split) = load_training_data(&args.data)?;
     if args.own_obstacles {
         let unlabelled = [&train_split, &val_split]
             .iter()
@@ -384,6 +413,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         keep: if head == Head::Slots { args.keep } else { 0.0 },
         tail: if head == Head::Slots { args.tail } else { 0.0 },
         own_obstacles: args.own_obstacles,
+        split_obstacles: args.split_obstacles,
         ..TrainOptions::default()
     };
     let arch = Architecture {
@@ -440,6 +470,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         cov_scale: 1.0,
         calibration: None,
         serve_weight: (head == Head::Slots && opts.keep > 0.0).then_some(SLOT_SERVE_WEIGHT),
+        map,
     };
     let info = if args.no_calibration {
         info

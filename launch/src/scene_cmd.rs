@@ -54,6 +54,17 @@ pub fn load_config(path: &Option<PathBuf>) -> Result<Config, Failure> {
     }
 }
 
+/// The config a model is served with: its perception map made the one it was trained on
+/// (`persist::configure_for`), with a note on stderr when that changed the config.
+pub fn serve_config(config: &mut Config, kind: &gmipc_ipc::ProviderKind) -> Result<(), Failure> {
+    if let gmipc_ipc::ProviderKind::Model(p) = kind
+        && let Some(note) = gmipc_ipc::persist::configure_for(config, p).map_err(Failure::input)?
+    {
+        eprintln!("note: {note}");
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> Result<(), Failure> {
     let config = load_config(&args.config)?;
     let scene = args.scene.load()?;

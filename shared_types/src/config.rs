@@ -213,6 +213,16 @@ pub enum MapSource {
     Surfaces,
 }
 
+impl MapSource {
+    /// The name a config file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            MapSource::Boxes => "boxes",
+            MapSource::Surfaces => "surfaces",
+        }
+    }
+}
+
 impl Default for PerceptionConfig {
     fn default() -> Self {
         Self {

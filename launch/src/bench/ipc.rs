@@ -39,8 +39,9 @@ pub struct IpcArgs {
 }
 
 pub fn ipc(a: IpcArgs) -> Result<(), Failure> {
-    let config = load_config(&a.config)?;
+    let mut config = load_config(&a.config)?;
     let kind: ProviderKind = a.model.parse().map_err(Failure::input)?;
+    crate::scene_cmd::serve_config(&mut config, &kind)?;
     if kind.needs_truth() {
         return Err(Failure::input("the oracle needs each step's truth: bench a model file or em"));
     }

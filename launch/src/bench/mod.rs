@@ -326,7 +326,9 @@ fn replay_row(
         return Ok(None);
     }
     let provider: gmipc_ipc::ProviderKind = args.replay.parse().map_err(Failure::input)?;
-    let mixtures = replay::recorded(&provider, args.replay_scenario, args.replay_seed, config)?;
+    let mut served = config.clone();
+    crate::scene_cmd::serve_config(&mut served, &provider)?;
+    let mixtures = replay::recorded(&provider, args.replay_scenario, args.replay_seed, &served)?;
     if mixtures.is_empty() {
         return Err(Failure::runtime("the replayed trial recorded no step"));
     }

@@ -154,6 +154,7 @@ fn prepare(args: &Args) -> Result<Prepared, Failure> {
             // Load it once here, so a bad file fails before any stage starts.
             let kind: gmipc_ipc::ProviderKind =
                 file.parse().map_err(|e| Failure::input(format!("--ipc: {e}")))?;
+            crate::scene_cmd::serve_config(&mut config, &kind)?;
             gmipc_ipc::Provider::new(kind, &config).map_err(|e| Failure::input(format!("--ipc: {e}")))?;
             // The Ellip baselines (one or two components) drive with fixed gamma, as in the paper
             // and in `gmipc eval`, unless a config file says how.

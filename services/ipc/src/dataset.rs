@@ -62,6 +62,9 @@ pub struct Manifest {
     /// Split name to (first seed, trials, steps).
     pub splits: BTreeMap<String, SplitInfo>,
     pub controller: String,
+    /// `perception.map` of the recording (manifests without it were recorded on boxes maps).
+    #[serde(default)]
+    pub map: shared_types::config::MapSource,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

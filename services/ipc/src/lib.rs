@@ -2,6 +2,7 @@
 //! ellipses should contain the true obstacle footprint. Providers that need no training live
 //! here now (`em`, `oracle`); the learned GM-IPC network plugs in as another provider.
 
+pub mod assign;
 pub mod calibrate;
 pub mod dataset;
 pub mod em;

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use serde::{Deserialize, Serialize};
+use shared_types::config::{Config, MapSource};
 
 use crate::dataset::write_atomic;
 use crate::model::{Architecture, GmIpc};
@@ -40,6 +41,10 @@ pub struct ModelInfo {
     /// obstacle in view and serve from 0.25; files without it use `ipc.min_weight` alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub serve_weight: Option<f64>,
+    /// The occupancy map the network was trained on (`perception.map` of its data): served on
+    /// any other it sees shapes it never learned. Files without it were trained on boxes maps.
+    #[serde(default)]
+    pub map: MapSource,
 }
 
 impl ModelInfo {
@@ -47,6 +52,25 @@ impl ModelInfo {
     pub fn serve_threshold(&self, config_min_weight: f64) -> f64 {
         self.serve_weight.map_or(config_min_weight, |w| w.max(config_min_weight))
     }
+}
+
+/// Sets `config.perception.map` to the map `weights` was trained on; returns a note saying so
+/// when that changed it (every command that serves a model calls this before it builds the
+/// perception stage, and `Provider::new` refuses a model served on another map).
+pub fn configure_for(config: &mut Config, weights: &Path) -> Result<Option<String>, String> {
+    let info = load_info(weights)?;
+    if config.perception.map == info.map {
+        return Ok(None);
+    }
+    let was = config.perception.map;
+    config.perception.map = info.map;
+    Ok(Some(format!(
+        "{} was trained on {} maps: perception.map = {} for this run (the config said {})",
+        weights.display(),
+        info.map.name(),
+        info.map.name(),
+        was.name()
+    )))
 }
 
 fn unit_scale() -> f64 {

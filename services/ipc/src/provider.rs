@@ -23,9 +23,19 @@ struct Learned {
 }
 
 impl Learned {
-    fn load(path: &std::path::Path, min_weight: f64) -> Result<Self, String> {
+    fn load(path: &std::path::Path, config: &Config) -> Result<Self, String> {
         let device = burn::prelude::Device::flex();
         let (model, info) = crate::persist::load(path, &device)?;
+        if info.map != config.perception.map {
+            return Err(format!(
+                "{} was trained on {} maps, but perception.map is {}: set [perception] map = \"{}\"",
+                path.display(),
+                info.map.name(),
+                config.perception.map.name(),
+                info.map.name()
+            ));
+        }
+        let min_weight = config.ipc.min_weight;
         let grid = info.architecture.grid;
         Ok(Self { model, device, grid, cov_scale: info.cov_scale, least: info.serve_threshold(min_weight) })
     }
@@ -130,7 +140,7 @@ impl Provider {
     /// A provider; loading a model file can fail (the error names the file).
     pub fn new(kind: ProviderKind, config: &Config) -> Result<Self, String> {
         let learned = match &kind {
-            ProviderKind::Model(path) => Some(Learned::load(path, config.ipc.min_weight)?),
+            ProviderKind::Model(path) => Some(Learned::load(path, config)?),
             _ => None,
         };
         Ok(Self {

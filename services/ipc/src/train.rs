@@ -54,14 +54,18 @@ pub struct TrainOptions {
     /// stretch over another obstacle. Needs data with obstacle labels (`truth_obstacle`).
     #[serde(default)]
     pub own_obstacles: bool,
+    /// With `own_obstacles`: each large obstacle's samples are split in two (crate::assign),
+    /// each half allowed one component of each slot touching the obstacle, so a slot's two
+    /// components learn to cover the two wings of an L instead of one covering both.
+    #[serde(default)]
+    pub split_obstacles: bool,
 }
 
 /// The tail loss looks at this fraction of each step's samples: a step is valid with 95 % of
 /// V_t covered.
 pub const TAIL_FRACTION: f64 = 0.05;
 
-/// A slot whose cluster has V_t within this of a cell centre is a real obstacle (m).
-pub const KEEP_MARGIN: f64 = 0.3;
+pub use crate::assign::KEEP_MARGIN;
 /// Footprint area of one V_t sample (m^2): the default lattice spacing squared.
 const SAMPLE_AREA: f32 = 0.025 * 0.025;
 
@@ -88,6 +92,7 @@ impl Default for TrainOptions {
             keep: 0.0,
             tail: 0.0,
             own_obstacles: false,
+            split_obstacles: false,
         }
     }
 }
@@ -284,7 +289,9 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
         other => (other.forward(b.maps.clone(), b.states.clone()), None),
     };
     let owners = match &slots {
-        Some(inputs) if opts.own_obstacles => Some(assignment(inputs, b, m.weights.dims()[1])),
+        Some(inputs) if opts.own_obstacles => {
+            Some(assignment(inputs, b, m.weights.dims()[1], opts.split_obstacles))
+        }
         _ => None,
     };
     let (allowed, point_mask) = match owners {
@@ -320,43 +327,21 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
 }
 
 /// Which components may cover each drawn sample ([B, P, K], 1 = allowed) and the point mask
-/// with the samples of untouched obstacles left out: see `TrainOptions::own_obstacles`.
-/// Unlabelled samples may be covered by any component, as without the option.
-fn assignment(inputs: &crate::slot_net::SlotInputs, b: &Batch, k: usize) -> (Tensor<3>, Tensor<2>) {
-    use crate::dataset::UNKNOWN_OBSTACLE;
-    use crate::slot_net::PER_SLOT;
+/// with the samples of untouched obstacles left out: see `TrainOptions::own_obstacles` and
+/// `crate::assign::allowed`.
+fn assignment(
+    inputs: &crate::slot_net::SlotInputs,
+    b: &Batch,
+    k: usize,
+    split: bool,
+) -> (Tensor<3>, Tensor<2>) {
     let device = b.points.device();
     let [n, p] = b.point_mask.dims();
     let mut mask: Vec<f32> =
         b.point_mask.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
     mask.resize(n * p, 0.0);
-    let mut allowed = vec![1f32; n * p * k];
-    for (j, slots) in inputs.slots.iter().enumerate() {
-        let (pts, labels) = (&b.drawn[j], &b.drawn_obstacle[j]);
-        // Slots each obstacle's drawn samples touch.
-        let mut touched: std::collections::BTreeMap<u8, Vec<bool>> = Default::default();
-        for (q, &o) in pts.iter().zip(labels) {
-            if o == UNKNOWN_OBSTACLE {
-                continue;
-            }
-            let t = touched.entry(o).or_insert_with(|| vec![false; slots.len()]);
-            for (s, slot) in slots.iter().enumerate() {
-                t[s] = t[s] || slot.near([q[0] as f64, q[1] as f64], KEEP_MARGIN);
-            }
-        }
-        for (i, &o) in labels.iter().enumerate() {
-            let Some(t) = touched.get(&o) else { continue };
-            let row = &mut allowed[(j * p + i) * k..(j * p + i + 1) * k];
-            row.fill(0.0);
-            for (s, _) in t.iter().enumerate().filter(|(_, hit)| **hit) {
-                row[s * PER_SLOT..((s + 1) * PER_SLOT).min(k)].fill(1.0);
-            }
-            if !t.contains(&true) {
-                mask[j * p + i] = 0.0;
-                row.fill(1.0);
-            }
-        }
-    }
+    let drawn = crate::assign::Drawn { points: &b.drawn, labels: &b.drawn_obstacle };
+    let allowed = crate::assign::allowed(&inputs.slots, &drawn, &mut mask, p, k, split);
     (
         Tensor::from_data(TensorData::new(allowed, [n, p, k]), &device),
         Tensor::from_data(TensorData::new(mask, [n, p]), &device),
