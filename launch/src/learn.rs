@@ -12,7 +12,7 @@ use gmipc_ipc::model::{Architecture, Head};
 use gmipc_ipc::persist::{self, ModelInfo};
 use gmipc_ipc::train::{TrainOptions, train};
 use gmipc_sim::Scenario;
-use shared_types::config::MapSource;
+use shared_types::config::MapSettings;
 
 use crate::Failure;
 use crate::scene_cmd::load_config;
@@ -218,7 +218,7 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
         grid_cells: config.grid.cells,
         config_hash: fnv1a(&config.to_toml()),
         splits: infos,
-        map: config.perception.map,
+        maps: MapSettings::of(&config.perception),
         controller: format!(
             "MPC-CBF planner on {} ellipses, Gaussian exploration noise sd {} m/s per axis, every {STRIDE}nd step with a visible obstacle",
             args.driver, args.noise
@@ -296,9 +296,9 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
 /// The splits of every --data directory joined (one grid for all), and the scenarios they hold.
 /// The data of every --data directory: scenario names, the map they were recorded on (all
 /// alike) and the train, validation and calibration splits.
-fn load_training_data(dirs: &[PathBuf]) -> Result<(String, MapSource, Split, Split, Split), Failure> {
+fn load_training_data(dirs: &[PathBuf]) -> Result<(String, MapSettings, Split, Split, Split), Failure> {
     let mut scenarios = Vec::new();
-    let mut map: Option<(MapSource, &PathBuf)> = None;
+    let mut map: Option<(MapSettings, &PathBuf)> = None;
     let (mut train_split, mut val_split, mut calib_split): (Option<Split>, Option<Split>, Option<Split>) =
         (None, None, None);
     for dir in dirs {
@@ -312,16 +312,16 @@ fn load_training_data(dirs: &[PathBuf]) -> Result<(String, MapSource, Split, Spl
             })?;
         scenarios.push(manifest.scenario);
         match map {
-            Some((m, first)) if m != manifest.map => {
+            Some((m, first)) if m != manifest.maps => {
                 return Err(Failure::input(format!(
-                    "{} was recorded on {} maps, {} on {} maps: train on data of one kind",
+                    "{} was recorded on maps with {}, {} with {}: train on data of one kind",
                     dir.display(),
-                    manifest.map.name(),
+                    manifest.maps.describe(),
                     first.display(),
-                    m.name()
+                    m.describe()
                 )));
             }
-            _ => map = Some((manifest.map, dir)),
+            _ => map = Some((manifest.maps, dir)),
         }
         for (slot, name) in
             [(&mut train_split, "train"), (&mut val_split, "val"), (&mut calib_split, "calibration")]
@@ -470,7 +470,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         cov_scale: 1.0,
         calibration: None,
         serve_weight: (head == Head::Slots && opts.keep > 0.0).then_some(SLOT_SERVE_WEIGHT),
-        map,
+        maps: map,
     };
     let info = if args.no_calibration {
         info

@@ -213,6 +213,42 @@ pub enum MapSource {
     Surfaces,
 }
 
+/// The perception settings that shape the occupancy map a network reads: a model is served on
+/// the maps it was trained on (its sidecar carries these; files without them had the defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapSettings {
+    pub map: MapSource,
+    pub memory_frames: u32,
+    pub confirmed_frames: u32,
+}
+
+impl Default for MapSettings {
+    fn default() -> Self {
+        Self::of(&PerceptionConfig::default())
+    }
+}
+
+impl MapSettings {
+    pub fn of(p: &PerceptionConfig) -> Self {
+        Self { map: p.map, memory_frames: p.memory_frames, confirmed_frames: p.confirmed_frames }
+    }
+
+    pub fn apply(&self, p: &mut PerceptionConfig) {
+        (p.map, p.memory_frames, p.confirmed_frames) = (self.map, self.memory_frames, self.confirmed_frames);
+    }
+
+    /// `[perception]` lines that give these settings.
+    pub fn describe(&self) -> String {
+        format!(
+            "map = \"{}\", memory_frames = {}, confirmed_frames = {}",
+            self.map.name(),
+            self.memory_frames,
+            self.confirmed_frames
+        )
+    }
+}
+
 impl MapSource {
     /// The name a config file uses.
     pub fn name(self) -> &'static str {

@@ -35,7 +35,7 @@ fn model_file(tag: &str) -> PathBuf {
         cov_scale: 1.0,
         calibration: None,
         serve_weight: None,
-        map: Default::default(),
+        maps: Default::default(),
     };
     persist::save(&GmIpc::new(&arch, &device), &info, &path).unwrap();
     path

@@ -62,9 +62,10 @@ pub struct Manifest {
     /// Split name to (first seed, trials, steps).
     pub splits: BTreeMap<String, SplitInfo>,
     pub controller: String,
-    /// `perception.map` of the recording (manifests without it were recorded on boxes maps).
+    /// The perception settings that shaped the recorded maps (manifests without them had the
+    /// defaults).
     #[serde(default)]
-    pub map: shared_types::config::MapSource,
+    pub maps: shared_types::config::MapSettings,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use serde::{Deserialize, Serialize};
-use shared_types::config::{Config, MapSource};
+use shared_types::config::{Config, MapSettings};
 
 use crate::dataset::write_atomic;
 use crate::model::{Architecture, GmIpc};
@@ -41,10 +41,10 @@ pub struct ModelInfo {
     /// obstacle in view and serve from 0.25; files without it use `ipc.min_weight` alone.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub serve_weight: Option<f64>,
-    /// The occupancy map the network was trained on (`perception.map` of its data): served on
-    /// any other it sees shapes it never learned. Files without it were trained on boxes maps.
+    /// The kind of occupancy map the network was trained on (its data's perception settings):
+    /// served another, it sees shapes it never learned. Files without it had the defaults.
     #[serde(default)]
-    pub map: MapSource,
+    pub maps: MapSettings,
 }
 
 impl ModelInfo {
@@ -54,22 +54,21 @@ impl ModelInfo {
     }
 }
 
-/// Sets `config.perception.map` to the map `weights` was trained on; returns a note saying so
-/// when that changed it (every command that serves a model calls this before it builds the
-/// perception stage, and `Provider::new` refuses a model served on another map).
+/// Gives `config` the map settings `weights` was trained on; returns a note saying so when
+/// that changed it (every command that serves a model calls this before it builds the
+/// perception stage, and `Provider::new` refuses a model served on other maps).
 pub fn configure_for(config: &mut Config, weights: &Path) -> Result<Option<String>, String> {
     let info = load_info(weights)?;
-    if config.perception.map == info.map {
+    let was = MapSettings::of(&config.perception);
+    if was == info.maps {
         return Ok(None);
     }
-    let was = config.perception.map;
-    config.perception.map = info.map;
+    info.maps.apply(&mut config.perception);
     Ok(Some(format!(
-        "{} was trained on {} maps: perception.map = {} for this run (the config said {})",
+        "{} was trained on maps with {}: served so (the config had {})",
         weights.display(),
-        info.map.name(),
-        info.map.name(),
-        was.name()
+        info.maps.describe(),
+        was.describe()
     )))
 }
 

@@ -26,13 +26,13 @@ impl Learned {
     fn load(path: &std::path::Path, config: &Config) -> Result<Self, String> {
         let device = burn::prelude::Device::flex();
         let (model, info) = crate::persist::load(path, &device)?;
-        if info.map != config.perception.map {
+        let maps = shared_types::config::MapSettings::of(&config.perception);
+        if info.maps != maps {
             return Err(format!(
-                "{} was trained on {} maps, but perception.map is {}: set [perception] map = \"{}\"",
+                "{} was trained on maps with {}, but the config has {}: set those in [perception]",
                 path.display(),
-                info.map.name(),
-                config.perception.map.name(),
-                info.map.name()
+                info.maps.describe(),
+                maps.describe()
             ));
         }
         let min_weight = config.ipc.min_weight;

@@ -139,7 +139,7 @@ fn info() -> ModelInfo {
         cov_scale: 1.0,
         calibration: None,
         serve_weight: None,
-        map: Default::default(),
+        maps: Default::default(),
     }
 }
 
@@ -286,29 +286,29 @@ fn with_own_obstacles_an_obstacle_no_cluster_touches_leaves_the_inclusion_loss_a
 }
 
 #[test]
-fn a_model_is_served_only_on_the_map_it_was_trained_on() {
+fn a_model_is_served_only_on_the_maps_it_was_trained_on() {
     use gmipc_ipc::{Provider, ProviderKind};
-    use shared_types::config::{Config, MapSource};
+    use shared_types::config::{Config, MapSettings, MapSource};
     let device = Device::flex();
     let d = dir("map-source");
     let path = d.join("m.safetensors");
-    let surfaces = ModelInfo { map: MapSource::Surfaces, ..info() };
-    persist::save(&GmIpc::new(&arch(), &device), &surfaces, &path).unwrap();
+    let maps = MapSettings { map: MapSource::Surfaces, memory_frames: 5, confirmed_frames: 100_000 };
+    persist::save(&GmIpc::new(&arch(), &device), &ModelInfo { maps, ..info() }, &path).unwrap();
     let kind = ProviderKind::Model(path.clone());
-    // On the default (boxes) maps the provider refuses, naming both maps and the fix.
+    // On the default maps the provider refuses, naming both settings and the file.
     let mut config = Config::default();
-    let e = Provider::new(kind.clone(), &config).err().expect("a boxes-map config is refused");
+    let e = Provider::new(kind.clone(), &config).err().expect("default maps are refused");
     assert!(e.contains("surfaces") && e.contains("boxes") && e.contains("m.safetensors"), "{e}");
-    // configure_for makes the config the model's and says so once.
-    let note = persist::configure_for(&mut config, &path).unwrap().expect("the map changed");
-    assert!(note.contains("surfaces"), "{note}");
-    assert_eq!(config.perception.map, MapSource::Surfaces);
+    // configure_for makes the config's map settings the model's, and says so once.
+    let note = persist::configure_for(&mut config, &path).unwrap().expect("the settings changed");
+    assert!(note.contains("confirmed_frames = 100000"), "{note}");
+    assert_eq!(MapSettings::of(&config.perception), maps);
     assert!(persist::configure_for(&mut config, &path).unwrap().is_none());
     assert!(Provider::new(kind, &config).is_ok());
-    // Sidecars of earlier sessions have no map: boxes.
+    // Sidecars of earlier sessions have no map settings: the defaults.
     let mut old = serde_json::to_value(info()).unwrap();
-    old.as_object_mut().unwrap().remove("map");
+    old.as_object_mut().unwrap().remove("maps");
     std::fs::write(persist::sidecar_path(&path), old.to_string()).unwrap();
-    assert_eq!(persist::load_info(&path).unwrap().map, MapSource::Boxes);
+    assert_eq!(persist::load_info(&path).unwrap().maps, MapSettings::default());
     std::fs::remove_dir_all(d).unwrap();
 }
