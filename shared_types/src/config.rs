@@ -149,11 +149,18 @@ pub struct IpcConfig {
     /// paper's sets "activate only the components needed"; the planner's own
     /// weight_threshold applies on top).
     pub min_weight: f64,
+    /// A learned mixture gets one more component, an ellipse over the cells, for every
+    /// perceived cluster with a cell within this of the robot (m) that no served component
+    /// covers (services/ipc/src/nearby.rs): the keep head learns "in view", and a cluster beside
+    /// the robot with the camera turned away is still in the way. 0 (the default) turns it off:
+    /// the shipped models were calibrated without it, and with it at 1.0 m their closed-loop
+    /// validity fell under the contract (docs/RESULTS.md, session 10).
+    pub near_guard_m: f64,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
-        Self { rho: 0.95, min_weight: 0.05 }
+        Self { rho: 0.95, min_weight: 0.05, near_guard_m: 0.0 }
     }
 }
 
@@ -625,6 +632,7 @@ impl IpcConfig {
     /// Each key's range, named as in the TOML file.
     fn validate(&self) -> Result<(), ConfigError> {
         in_range("ipc.min_weight", self.min_weight, 0.0, 1.0)?;
+        in_range("ipc.near_guard_m", self.near_guard_m, 0.0, 5.0)?;
         if !(self.rho.is_finite() && self.rho > 0.0 && self.rho < 1.0) {
             return Err(bad_key("ipc.rho", format!("= {} must be strictly between 0 and 1", self.rho)));
         }

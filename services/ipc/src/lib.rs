@@ -8,6 +8,7 @@ pub mod dataset;
 pub mod em;
 pub mod losses;
 pub mod model;
+pub mod nearby;
 pub mod persist;
 mod provider;
 pub mod slot_net;

@@ -134,6 +134,7 @@ pub struct Provider {
     cell: f64,
     spacing: f64,
     points: Vec<[f64; 2]>,
+    near_guard: f64,
 }
 
 impl Provider {
@@ -150,6 +151,7 @@ impl Provider {
             cell: config.grid.spec().cell_size as f64,
             spacing: config.truth.sample_spacing,
             points: Vec::new(),
+            near_guard: config.ipc.near_guard_m,
         })
     }
 
@@ -210,6 +212,25 @@ impl Provider {
                 let learned = self.learned.as_ref().expect("loaded in new");
                 let mut comps = learned.infer(header, cells);
                 comps.retain(|g| g.weight >= learned.least);
+                let r = &header.robot;
+                let pose = crate::slots::Pose {
+                    position: r.position.map(f64::from),
+                    velocity: r.velocity.map(f64::from),
+                    heading: r.heading as f64,
+                };
+                let cell = 2.0 * shared_types::ARENA_HALF / learned.grid as f64;
+                if cells.len() == learned.grid * learned.grid {
+                    crate::nearby::guard(
+                        &mut comps,
+                        cells,
+                        learned.grid,
+                        cell,
+                        &pose,
+                        self.near_guard,
+                        self.tau,
+                        learned.least,
+                    );
+                }
                 (comps, |g| g.weight)
             }
         };
