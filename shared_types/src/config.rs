@@ -153,8 +153,8 @@ pub struct IpcConfig {
     /// perceived cluster with a cell within this of the robot (m) that no served component
     /// covers (services/ipc/src/nearby.rs): the keep head learns "in view", and a cluster beside
     /// the robot with the camera turned away is still in the way. 0 (the default) turns it off:
-    /// the shipped models were calibrated without it, and with it at 1.0 m their closed-loop
-    /// validity fell under the contract (docs/RESULTS.md, session 10).
+    /// the shipped models were calibrated without it, and a model is served as calibrated
+    /// (docs/RESULTS.md, session 10, measures it on, calibrated with it, at 1.0).
     pub near_guard_m: f64,
 }
 
