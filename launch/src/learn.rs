@@ -293,9 +293,9 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
     Ok(head)
 }
 
-/// The splits of every --data directory joined (one grid for all), and the scenarios they hold.
-/// The data of every --data directory: scenario names, the map they were recorded on (all
-/// alike) and the train, validation and calibration splits.
+/// The splits of every --data directory joined (one grid and one kind of map for all): the
+/// scenarios they hold, the map settings they were recorded with, train, validation and
+/// calibration.
 fn load_training_data(dirs: &[PathBuf]) -> Result<(String, MapSettings, Split, Split, Split), Failure> {
     let mut scenarios = Vec::new();
     let mut map: Option<(MapSettings, &PathBuf)> = None;

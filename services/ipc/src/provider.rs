@@ -212,14 +212,14 @@ impl Provider {
                 let learned = self.learned.as_ref().expect("loaded in new");
                 let mut comps = learned.infer(header, cells);
                 comps.retain(|g| g.weight >= learned.least);
-                let r = &header.robot;
-                let pose = crate::slots::Pose {
-                    position: r.position.map(f64::from),
-                    velocity: r.velocity.map(f64::from),
-                    heading: r.heading as f64,
-                };
-                let cell = 2.0 * shared_types::ARENA_HALF / learned.grid as f64;
-                if cells.len() == learned.grid * learned.grid {
+                if self.near_guard > 0.0 && cells.len() == learned.grid * learned.grid {
+                    let r = &header.robot;
+                    let pose = crate::slots::Pose {
+                        position: r.position.map(f64::from),
+                        velocity: r.velocity.map(f64::from),
+                        heading: r.heading as f64,
+                    };
+                    let cell = 2.0 * shared_types::ARENA_HALF / learned.grid as f64;
                     crate::nearby::guard(
                         &mut comps,
                         cells,
