@@ -163,6 +163,8 @@ fn calibrate(a: &Args, driven: &std::path::Path, info: persist::ModelInfo) -> Re
         "point_quantile": a.quantile,
         "epsilon": a.epsilon,
         "settled": settled,
+        // The guard adds ellipses under the learned sets, so a scale holds for the reach it was found with.
+        "near_guard_m": spec.config.ipc.near_guard_m,
         "rounds": rounds,
         "before": { "cov_scale": info.cov_scale, "calibration": info.calibration },
     });

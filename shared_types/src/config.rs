@@ -149,18 +149,17 @@ pub struct IpcConfig {
     /// paper's sets "activate only the components needed"; the planner's own
     /// weight_threshold applies on top).
     pub min_weight: f64,
-    /// A learned mixture gets one more component, an ellipse over the cells, for every
-    /// perceived cluster with a cell within this of the robot (m) that no served component
-    /// covers (services/ipc/src/nearby.rs): the keep head learns "in view", and a cluster beside
-    /// the robot with the camera turned away is still in the way. 0 (the default) turns it off:
-    /// the shipped models were calibrated without it, and a model is served as calibrated
-    /// (docs/RESULTS.md, session 10, measures it on, calibrated with it, at 1.0).
+    /// The guard under a learned mixture (services/ipc/src/nearby.rs): a perceived cluster
+    /// with a cell within this of the robot (m) that the model served in the last 100 steps and
+    /// that no served ellipse outside the robot holds now gets ellipses over its cells. The keep
+    /// head learns "in view", and a chair beside the robot with the camera turned away is still
+    /// in the way. 0 turns it off (docs/RESULTS.md, session 11, measures 1.0, the default).
     pub near_guard_m: f64,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
-        Self { rho: 0.95, min_weight: 0.05, near_guard_m: 0.0 }
+        Self { rho: 0.95, min_weight: 0.05, near_guard_m: 1.0 }
     }
 }
 

@@ -134,7 +134,8 @@ pub struct Provider {
     cell: f64,
     spacing: f64,
     points: Vec<[f64; 2]>,
-    near_guard: f64,
+    /// A learned model's guard (`ipc.near_guard_m` > 0).
+    guard: Option<crate::nearby::Guard>,
 }
 
 impl Provider {
@@ -144,14 +145,19 @@ impl Provider {
             ProviderKind::Model(path) => Some(Learned::load(path, config)?),
             _ => None,
         };
+        let tau = chi2_2(config.ipc.rho);
+        let guard = learned
+            .as_ref()
+            .filter(|_| config.ipc.near_guard_m > 0.0)
+            .map(|l| crate::nearby::Guard::new(config.ipc.near_guard_m, tau, l.least, l.grid));
         Ok(Self {
             kind,
             learned,
-            tau: chi2_2(config.ipc.rho),
+            tau,
             cell: config.grid.spec().cell_size as f64,
             spacing: config.truth.sample_spacing,
             points: Vec::new(),
-            near_guard: config.ipc.near_guard_m,
+            guard,
         })
     }
 
@@ -212,24 +218,14 @@ impl Provider {
                 let learned = self.learned.as_ref().expect("loaded in new");
                 let mut comps = learned.infer(header, cells);
                 comps.retain(|g| g.weight >= learned.least);
-                if self.near_guard > 0.0 && cells.len() == learned.grid * learned.grid {
+                if let Some(guard) = &mut self.guard {
                     let r = &header.robot;
                     let pose = crate::slots::Pose {
                         position: r.position.map(f64::from),
                         velocity: r.velocity.map(f64::from),
                         heading: r.heading as f64,
                     };
-                    let cell = 2.0 * shared_types::ARENA_HALF / learned.grid as f64;
-                    crate::nearby::guard(
-                        &mut comps,
-                        cells,
-                        learned.grid,
-                        cell,
-                        &pose,
-                        self.near_guard,
-                        self.tau,
-                        learned.least,
-                    );
+                    guard.apply(&mut comps, cells, &pose, header.trace.trial, header.trace.seq);
                 }
                 (comps, |g| g.weight)
             }

@@ -113,10 +113,14 @@ impl Planner {
         let mut ellipses = current.clone();
         // Remembered ellipses (obstacles out of view), newest first, each kept only when no
         // ellipse kept so far covers its centre: an obstacle seen for 15 steps leaves one copy,
-        // not 15 that would crowd a current obstacle out of the barrier slots.
+        // not 15 that would crowd a current obstacle out of the barrier slots. An ellipse the
+        // robot is inside covers only what the robot is inside too: its barrier keeps the robot
+        // from going deeper, not out of a smaller obstacle within it (multi-sofa seed
+        // 9,000,022 collided so).
         for past in self.memory.iter().rev() {
             for e in past {
-                if !ellipses.iter().any(|c| c.contains(e.center)) {
+                let covered = |c: &Ellipse| c.contains(e.center) && (!c.contains(x0) || e.contains(x0));
+                if !ellipses.iter().any(covered) {
                     ellipses.push(*e);
                 }
             }

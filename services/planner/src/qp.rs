@@ -77,6 +77,9 @@ fn settings() -> DefaultSettings<f64> {
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
         .max_iter(100)
+        // Each refinement step is one more triangular solve per KKT solve (a third of the QP's
+        // time); off, 50-trial navigation was no worse (docs/BENCHMARKS.md, session 12).
+        .iterative_refinement_enable(false)
         .build()
         .expect("static clarabel settings are valid")
 }

@@ -191,6 +191,35 @@ fn an_obstacle_that_left_the_view_stays_a_barrier_for_memory_steps() {
 }
 
 #[test]
+fn a_remembered_obstacle_inside_an_ellipse_round_the_robot_stays_a_barrier() {
+    // A small obstacle beside the robot, then out of view, while a served ellipse 6 m across
+    // holds both the robot and the obstacle's centre: that ellipse keeps the robot only from
+    // going deeper into it, so the remembered obstacle must still be a barrier of its own.
+    let config = Config::default();
+    let tau = shared_types::chi2_2(config.ipc.rho);
+    let mut planner = Planner::new(&config);
+    let robot = RobotState { position: [0.0, -0.6], goal: [0.0, 3.0], radius: 0.2, ..Default::default() };
+    let small = Component { mean: [0.0, 0.0], cov: [0.02, 0.0, 0.02], weight: 1.0 };
+    let giant = Component { mean: [0.5, 0.5], cov: [1.5, 0.0, 1.5], weight: 1.0 };
+    let eg = Ellipse::from_component(&giant, tau, config.robot.radius);
+    assert!(eg.contains([0.0, -0.6]) && eg.contains([0.0, 0.0]), "the case: the robot and the obstacle inside");
+    assert_eq!(planner.plan(&robot, &[small, giant]).ellipses, 2);
+    let es = Ellipse::from_component(&small, tau, config.robot.radius);
+    let mut robot = robot;
+    for step in 0..config.planner.memory_steps {
+        let plan = planner.plan(&robot, &[giant]);
+        assert_eq!(plan.ellipses, 2, "step {step}: the remembered obstacle is a barrier");
+        let p = robot.position;
+        robot.position = [
+            p[0] + (plan.velocity[0] * config.run.dt) as f32,
+            p[1] + (plan.velocity[1] * config.run.dt) as f32,
+        ];
+        let h = es.h([robot.position[0] as f64, robot.position[1] as f64]);
+        assert!(h >= -H_TOL, "step {step}: the robot is inside the remembered obstacle (h {h})");
+    }
+}
+
+#[test]
 fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
     // Obstacle A beside the robot, in view for memory_steps steps, then out of view; obstacle B
     // just ahead, on the way to the goal. The memory holds memory_steps copies of A, each nearer
