@@ -344,6 +344,10 @@ pub struct PlannerConfig {
     pub memory_steps: u32,
     /// Barrier slots in the QP: the nearest ellipses, current and remembered, up to this many.
     pub max_barriers: u32,
+    /// Ellipses are grown by the robot radius plus this (m): the discrete barrier lets the
+    /// robot ride an ellipse's edge, and with none the oracle's sets, which touch the
+    /// furniture's corners, collided in 3 of 50 mixed trials at zero clearance.
+    pub clearance_m: f64,
 }
 
 impl Default for PlannerConfig {
@@ -368,6 +372,7 @@ impl Default for PlannerConfig {
             guide_lookahead: 1.2,
             memory_steps: 15,
             max_barriers: 12,
+            clearance_m: 0.02,
         }
     }
 }
@@ -604,6 +609,7 @@ impl PlannerConfig {
         in_range("planner.guide_lookahead", self.guide_lookahead, 0.0, 20.0)?;
         in_range_u("planner.memory_steps", self.memory_steps as u64, 0, 1000)?;
         in_range_u("planner.max_barriers", self.max_barriers as u64, 1, 64)?;
+        in_range("planner.clearance_m", self.clearance_m, 0.0, 1.0)?;
         Ok(())
     }
 }

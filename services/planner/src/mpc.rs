@@ -79,7 +79,8 @@ impl Planner {
             n,
             dt,
             vmax,
-            radius: config.robot.radius,
+            // What the barriers keep clear of each ellipse.
+            radius: config.robot.radius + config.planner.clearance_m,
             tau: chi2_2(config.ipc.rho),
             qps,
             previous: None,
@@ -117,10 +118,13 @@ impl Planner {
         // robot is inside covers only what the robot is inside too: its barrier keeps the robot
         // from going deeper, not out of a smaller obstacle within it (multi-sofa seed
         // 9,000,022 collided so).
+        // Only newer ellipses replace an older one: those served together at one step (two
+        // wings of one L) are all kept (mixed seed 9,000,028: the oracle collided so).
         for past in self.memory.iter().rev() {
+            let newer = ellipses.len();
             for e in past {
                 let covered = |c: &Ellipse| c.contains(e.center) && (!c.contains(x0) || e.contains(x0));
-                if !ellipses.iter().any(covered) {
+                if !ellipses[..newer].iter().any(covered) {
                     ellipses.push(*e);
                 }
             }

@@ -150,15 +150,18 @@ fn commands_are_finite_and_bounded_for_odd_mixtures() {
 
 #[test]
 fn light_components_are_not_barriers() {
-    let planner = Planner::new(&Config::default());
+    let config = Config::default();
+    let planner = Planner::new(&config);
     let comps = [
         Component { mean: [0.0, 0.0], cov: [0.1, 0.0, 0.1], weight: 0.9 },
         Component { mean: [1.0, 0.0], cov: [0.1, 0.0, 0.1], weight: 0.01 },
     ];
     let es = planner.ellipses(&comps);
     assert_eq!(es.len(), 1);
-    // 95 % ellipse of variance 0.1, grown by the 0.2 m radius.
-    assert!((es[0].a - ((0.1f64 * 5.991464547).sqrt() + 0.2)).abs() < 1e-6);
+    // 95 % ellipse of variance 0.1, grown by the 0.2 m radius and the clearance.
+    let grown = 0.2 + config.planner.clearance_m;
+    assert!(config.planner.clearance_m > 0.0);
+    assert!((es[0].a - ((0.1f64 * 5.991464547).sqrt() + grown)).abs() < 1e-6);
 }
 
 #[test]
@@ -188,6 +191,15 @@ fn an_obstacle_that_left_the_view_stays_a_barrier_for_memory_steps() {
     planner.plan(&robot, &seen);
     let moved = [Component { mean: [0.05, 0.0], cov: [0.06, 0.0, 0.06], weight: 1.0 }];
     assert_eq!(planner.plan(&robot, &moved).ellipses, 1);
+    // Two overlapping ellipses served together (the wings of an L, each over the other's
+    // centre) are both remembered.
+    let mut planner = Planner::new(&config);
+    let wings = [
+        Component { mean: [0.0, 0.0], cov: [0.3, 0.0, 0.05], weight: 1.0 },
+        Component { mean: [0.5, 0.3], cov: [0.05, 0.0, 0.3], weight: 1.0 },
+    ];
+    assert_eq!(planner.plan(&robot, &wings).ellipses, 2);
+    assert_eq!(planner.plan(&robot, &[]).ellipses, 2, "both wings remembered");
 }
 
 #[test]
