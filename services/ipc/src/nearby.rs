@@ -69,7 +69,14 @@ impl Guard {
     /// (step `seq` of `trial`) with a cell centre within reach of the robot that no served
     /// tau-ellipse outside the robot holds, and a cell that a served ellipse held in the last
     /// `RECALL_STEPS` steps; returns how many it added. Call it once per step, in order.
-    pub fn apply(&mut self, served: &mut Vec<Gaussian>, cells: &[u8], pose: &Pose, trial: u64, seq: u64) -> usize {
+    pub fn apply(
+        &mut self,
+        served: &mut Vec<Gaussian>,
+        cells: &[u8],
+        pose: &Pose,
+        trial: u64,
+        seq: u64,
+    ) -> usize {
         let g = self.g;
         if self.reach <= 0.0 || cells.len() != g * g {
             return 0;
@@ -80,7 +87,8 @@ impl Guard {
         }
         self.last_seq = seq;
         let cs = self.cell;
-        let centre = |c: usize| [-ARENA_HALF + ((c % g) as f64 + 0.5) * cs, -ARENA_HALF + ((c / g) as f64 + 0.5) * cs];
+        let centre =
+            |c: usize| [-ARENA_HALF + ((c % g) as f64 + 0.5) * cs, -ARENA_HALF + ((c / g) as f64 + 0.5) * cs];
         let tau = self.tau;
         let held = |c: [f64; 2], by: &[Gaussian]| by.iter().any(|s| mahalanobis2(s, c) <= tau);
         for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
@@ -209,7 +217,8 @@ mod tests {
         }
         let h = 0.05;
         for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
-            let c = [-ARENA_HALF + ((idx % g) as f64 + 0.5) * 0.1, -ARENA_HALF + ((idx / g) as f64 + 0.5) * 0.1];
+            let c =
+                [-ARENA_HALF + ((idx % g) as f64 + 0.5) * 0.1, -ARENA_HALF + ((idx / g) as f64 + 0.5) * 0.1];
             let corner = [c[0] + h, c[1] + h];
             assert!(big[1..].iter().any(|e| mahalanobis2(e, corner) <= tau * (1.0 + 1e-9)), "{corner:?}");
         }

@@ -35,6 +35,12 @@ fn drive(start: [f64; 2], goal: [f64; 2], ellipses: &[Ellipse], steps: usize, ga
     run
 }
 
+/// One step of the single integrator, as the simulator takes it (f32 state).
+fn advance(robot: &mut RobotState, velocity: [f64; 2], dt: f64) {
+    let p = robot.position;
+    robot.position = [p[0] + (velocity[0] * dt) as f32, p[1] + (velocity[1] * dt) as f32];
+}
+
 fn circle(center: [f64; 2], r: f64) -> Ellipse {
     Ellipse { center, a: r, b: r, theta: 0.0, weight: 1.0 }
 }
@@ -214,18 +220,17 @@ fn a_remembered_obstacle_inside_an_ellipse_round_the_robot_stays_a_barrier() {
     let small = Component { mean: [0.0, 0.0], cov: [0.02, 0.0, 0.02], weight: 1.0 };
     let giant = Component { mean: [0.5, 0.5], cov: [1.5, 0.0, 1.5], weight: 1.0 };
     let eg = Ellipse::from_component(&giant, tau, config.robot.radius);
-    assert!(eg.contains([0.0, -0.6]) && eg.contains([0.0, 0.0]), "the case: the robot and the obstacle inside");
+    assert!(
+        eg.contains([0.0, -0.6]) && eg.contains([0.0, 0.0]),
+        "the case: the robot and the obstacle inside"
+    );
     assert_eq!(planner.plan(&robot, &[small, giant]).ellipses, 2);
     let es = Ellipse::from_component(&small, tau, config.robot.radius);
     let mut robot = robot;
     for step in 0..config.planner.memory_steps {
         let plan = planner.plan(&robot, &[giant]);
         assert_eq!(plan.ellipses, 2, "step {step}: the remembered obstacle is a barrier");
-        let p = robot.position;
-        robot.position = [
-            p[0] + (plan.velocity[0] * config.run.dt) as f32,
-            p[1] + (plan.velocity[1] * config.run.dt) as f32,
-        ];
+        advance(&mut robot, plan.velocity, config.run.dt);
         let h = es.h([robot.position[0] as f64, robot.position[1] as f64]);
         assert!(h >= -H_TOL, "step {step}: the robot is inside the remembered obstacle (h {h})");
     }
@@ -261,11 +266,7 @@ fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
             assert!(min_h >= -H_TOL, "step {step}: the plan enters B: min h {min_h}");
         }
         // ...and the robot never gets there.
-        let p = robot.position;
-        robot.position = [
-            p[0] + (plan.velocity[0] * config.run.dt) as f32,
-            p[1] + (plan.velocity[1] * config.run.dt) as f32,
-        ];
+        advance(&mut robot, plan.velocity, config.run.dt);
         let h = eb.h([robot.position[0] as f64, robot.position[1] as f64]);
         assert!(h >= -H_TOL, "step {step}: the robot is inside B (h {h})");
     }
