@@ -155,11 +155,15 @@ pub struct IpcConfig {
     /// head learns "in view", and a chair beside the robot with the camera turned away is still
     /// in the way. 0 turns it off (docs/RESULTS.md, session 11, measures 1.0, the default).
     pub near_guard_m: f64,
+    /// The guard also takes believed clusters with an uncovered cell inside the camera's view
+    /// (its horizontal field of view, out to its range), at any distance: the keep head can
+    /// drop an obstacle in view (docs/RESULTS.md, session 12). Off by default.
+    pub near_guard_in_view: bool,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
-        Self { rho: 0.95, min_weight: 0.05, near_guard_m: 1.0 }
+        Self { rho: 0.95, min_weight: 0.05, near_guard_m: 1.0, near_guard_in_view: false }
     }
 }
 

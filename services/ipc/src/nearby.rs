@@ -12,6 +12,7 @@
 use crate::em::{Gaussian, cover, fit, mahalanobis2};
 use crate::slots::{Pose, extract};
 use shared_types::ARENA_HALF;
+use std::f64::consts::PI;
 
 /// How long (control steps) a cluster counts as believed after a served ellipse last held one
 /// of its cells: a chair the robot turned away from is still guarded while it passes.
@@ -55,6 +56,9 @@ pub struct Guard {
     last_seq: u64,
     /// Per cell of the map: the last step it was occupied and inside a served ellipse.
     held_at: Vec<u64>,
+    /// Half the camera's horizontal field of view (rad) and its range (m): cells in that wedge
+    /// count as exposed at any distance (`ipc.near_guard_in_view`).
+    view: Option<(f64, f64)>,
 }
 
 impl Guard {
@@ -62,7 +66,23 @@ impl Guard {
     /// tau-ellipses hold every cell's corners.
     pub fn new(reach: f64, tau: f64, weight: f64, g: usize) -> Self {
         let cell = 2.0 * ARENA_HALF / g as f64;
-        Self { reach, tau, weight, g, cell, trial: None, last_seq: 0, held_at: vec![NEVER; g * g] }
+        Self {
+            reach,
+            tau,
+            weight,
+            g,
+            cell,
+            trial: None,
+            last_seq: 0,
+            held_at: vec![NEVER; g * g],
+            view: None,
+        }
+    }
+
+    /// Also guards believed clusters with an uncovered cell in the camera's view wedge.
+    pub fn with_view(mut self, half_fov: f64, range: f64) -> Self {
+        self.view = Some((half_fov, range));
+        self
     }
 
     /// Adds to `served` up to `MAX_PIECES` components for every cluster of the map `cells`
@@ -106,10 +126,18 @@ impl Guard {
         // An ellipse the robot is inside is no barrier to what else is in it.
         let mut protecting: Vec<Gaussian> =
             served.iter().filter(|s| mahalanobis2(s, p) > tau).cloned().collect();
+        let in_view = |c: &[f64; 2]| {
+            self.view.is_some_and(|(half, range)| {
+                let (dx, dy) = (c[0] - p[0], c[1] - p[1]);
+                let off = (dy.atan2(dx) - pose.heading + PI).rem_euclid(2.0 * PI) - PI;
+                dx.hypot(dy) <= range && off.abs() <= half
+            })
+        };
         for slot in extract(cells, g, pose, usize::MAX) {
             let near = |c: &[f64; 2], r: f64| (c[0] - p[0]).hypot(c[1] - p[1]) <= r;
             // A cell within reach that no barrier holds: what the planner would not see.
-            let exposed = slot.members.iter().any(|c| near(c, self.reach) && !held(*c, &protecting));
+            let exposed =
+                slot.members.iter().any(|c| (near(c, self.reach) || in_view(c)) && !held(*c, &protecting));
             let believed = slot.members.iter().any(|&c| {
                 let at = self.held_at[index(c)];
                 at != NEVER && seq - at <= RECALL_STEPS
@@ -192,6 +220,34 @@ mod tests {
         assert_eq!(guard.apply(&mut Vec::new(), &cells, &POSE, 1, 2 + RECALL_STEPS), 0);
         assert_eq!(guard.apply(&mut served, &cells, &POSE, 1, 3 + RECALL_STEPS), 0);
         assert_eq!(guard.apply(&mut Vec::new(), &cells, &POSE, 2, 4 + RECALL_STEPS), 0);
+    }
+
+    #[test]
+    fn with_the_view_a_believed_cluster_in_view_is_guarded_at_any_distance() {
+        let g = 100;
+        let cells = two_blocks(g);
+        let tau = shared_types::chi2_2(0.95);
+        // The far block (-3.75, -3.75) lies 5.1 m from the robot, 0.5 rad off its heading.
+        let pose = Pose { heading: -1.975, ..POSE };
+        let served = || vec![served_on([0.25, 0.25], 0.1), served_on([-3.75, -3.75], 0.1)];
+        let mut plain = Guard::new(1.0, tau, 0.3, g);
+        let mut viewing = Guard::new(1.0, tau, 0.3, g).with_view(0.8, 6.0);
+        for guard in [&mut plain, &mut viewing] {
+            assert_eq!(guard.apply(&mut served(), &cells, &pose, 1, 0), 0);
+        }
+        // Both dropped: the near block is guarded either way, the far one only in view.
+        let mut out = Vec::new();
+        assert_eq!(plain.apply(&mut out, &cells, &pose, 1, 1), 1);
+        let mut out = Vec::new();
+        assert_eq!(viewing.apply(&mut out, &cells, &pose, 1, 1), 2);
+        assert!(out.iter().any(|e| (e.mean[0] + 3.75).abs() < 1e-6), "{out:?}");
+        // Turned away from it, or with it out of range, the far block is not guarded.
+        let away = Pose { heading: 0.8, ..pose };
+        let mut short = Guard::new(1.0, tau, 0.3, g).with_view(0.8, 4.0);
+        for (guard, pose) in [(&mut viewing, &away), (&mut short, &pose)] {
+            guard.apply(&mut served(), &cells, pose, 2, 0);
+            assert_eq!(guard.apply(&mut Vec::new(), &cells, pose, 2, 1), 1, "only the near block");
+        }
     }
 
     #[test]

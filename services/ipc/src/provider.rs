@@ -146,10 +146,14 @@ impl Provider {
             _ => None,
         };
         let tau = chi2_2(config.ipc.rho);
-        let guard = learned
-            .as_ref()
-            .filter(|_| config.ipc.near_guard_m > 0.0)
-            .map(|l| crate::nearby::Guard::new(config.ipc.near_guard_m, tau, l.least, l.grid));
+        let guard = learned.as_ref().filter(|_| config.ipc.near_guard_m > 0.0).map(|l| {
+            let guard = crate::nearby::Guard::new(config.ipc.near_guard_m, tau, l.least, l.grid);
+            let cam = &config.camera;
+            match config.ipc.near_guard_in_view {
+                true => guard.with_view(cam.hfov_deg.to_radians() / 2.0, cam.range_max),
+                false => guard,
+            }
+        });
         Ok(Self {
             kind,
             learned,
