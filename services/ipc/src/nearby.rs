@@ -10,9 +10,8 @@
 //! as no barrier (the planner only keeps the robot from going deeper into it).
 
 use crate::em::{Gaussian, cover, fit, mahalanobis2};
-use crate::slots::{Pose, extract};
+use crate::slots::{Pose, View, cell_centre, extract};
 use shared_types::ARENA_HALF;
-use std::f64::consts::PI;
 
 /// How long (control steps) a cluster counts as believed after a served ellipse last held one
 /// of its cells: a chair the robot turned away from is still guarded while it passes.
@@ -107,12 +106,10 @@ impl Guard {
         }
         self.last_seq = seq;
         let cs = self.cell;
-        let centre =
-            |c: usize| [-ARENA_HALF + ((c % g) as f64 + 0.5) * cs, -ARENA_HALF + ((c / g) as f64 + 0.5) * cs];
         let tau = self.tau;
         let held = |c: [f64; 2], by: &[Gaussian]| by.iter().any(|s| mahalanobis2(s, c) <= tau);
         for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
-            if held(centre(idx), served) {
+            if held(cell_centre(idx, g), served) {
                 self.held_at[idx] = seq;
             }
         }
@@ -126,18 +123,13 @@ impl Guard {
         // An ellipse the robot is inside is no barrier to what else is in it.
         let mut protecting: Vec<Gaussian> =
             served.iter().filter(|s| mahalanobis2(s, p) > tau).cloned().collect();
-        let in_view = |c: &[f64; 2]| {
-            self.view.is_some_and(|(half, range)| {
-                let (dx, dy) = (c[0] - p[0], c[1] - p[1]);
-                let off = (dy.atan2(dx) - pose.heading + PI).rem_euclid(2.0 * PI) - PI;
-                dx.hypot(dy) <= range && off.abs() <= half
-            })
+        let view = self.view.map(|(half, range)| View::new(pose, half, range));
+        let near = |c: &[f64; 2]| {
+            (c[0] - p[0]).hypot(c[1] - p[1]) <= self.reach || view.as_ref().is_some_and(|v| v.sees(*c))
         };
         for slot in extract(cells, g, pose, usize::MAX) {
-            let near = |c: &[f64; 2], r: f64| (c[0] - p[0]).hypot(c[1] - p[1]) <= r;
             // A cell within reach that no barrier holds: what the planner would not see.
-            let exposed =
-                slot.members.iter().any(|c| (near(c, self.reach) || in_view(c)) && !held(*c, &protecting));
+            let exposed = slot.members.iter().any(|c| near(c) && !held(*c, &protecting));
             let believed = slot.members.iter().any(|&c| {
                 let at = self.held_at[index(c)];
                 at != NEVER && seq - at <= RECALL_STEPS
@@ -273,8 +265,7 @@ mod tests {
         }
         let h = 0.05;
         for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
-            let c =
-                [-ARENA_HALF + ((idx % g) as f64 + 0.5) * 0.1, -ARENA_HALF + ((idx / g) as f64 + 0.5) * 0.1];
+            let c = cell_centre(idx, g);
             let corner = [c[0] + h, c[1] + h];
             assert!(big[1..].iter().any(|e| mahalanobis2(e, corner) <= tau * (1.0 + 1e-9)), "{corner:?}");
         }

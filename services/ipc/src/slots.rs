@@ -46,12 +46,40 @@ pub struct Pose {
     pub heading: f64,
 }
 
+/// Centre (m) of cell `c` of a `g` x `g` map over the arena (row-major, x fastest).
+pub fn cell_centre(c: usize, g: usize) -> [f64; 2] {
+    let cs = 2.0 * ARENA_HALF / g as f64;
+    [-ARENA_HALF + ((c % g) as f64 + 0.5) * cs, -ARENA_HALF + ((c / g) as f64 + 0.5) * cs]
+}
+
+/// The camera's view wedge from a pose: what lies within `range` and `half_fov` of the heading.
+pub struct View {
+    position: [f64; 2],
+    heading: [f64; 2],
+    cos_half: f64,
+    range: f64,
+}
+
+impl View {
+    pub fn new(pose: &Pose, half_fov: f64, range: f64) -> Self {
+        let heading = [pose.heading.cos(), pose.heading.sin()];
+        Self { position: pose.position, heading, cos_half: half_fov.cos(), range }
+    }
+
+    pub fn sees(&self, p: [f64; 2]) -> bool {
+        let r = [p[0] - self.position[0], p[1] - self.position[1]];
+        let dist = (r[0] * r[0] + r[1] * r[1]).sqrt();
+        let cos = (r[0] * self.heading[0] + r[1] * self.heading[1]) / dist.max(1e-9);
+        dist <= self.range && cos >= self.cos_half
+    }
+}
+
 /// Clusters of the occupied cells of a `g` x `g` map over [-5, 5]^2 (row-major, x fastest),
 /// largest in-view support first, at most `max` of them.
 pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
     let cs = 2.0 * ARENA_HALF / g as f64;
-    let centre =
-        |c: usize| [-ARENA_HALF + ((c % g) as f64 + 0.5) * cs, -ARENA_HALF + ((c / g) as f64 + 0.5) * cs];
+    let centre = |c: usize| cell_centre(c, g);
+    let view = View::new(pose, HALF_FOV, RANGE);
     let mut label = vec![u32::MAX; cells.len()];
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut stack = Vec::new();
@@ -104,10 +132,7 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
                     lo[k] = lo[k].min(p[k] - cs / 2.0);
                     hi[k] = hi[k].max(p[k] + cs / 2.0);
                 }
-                let r = [p[0] - pose.position[0], p[1] - pose.position[1]];
-                let dist = (r[0] * r[0] + r[1] * r[1]).sqrt();
-                let cos = (r[0] * heading[0] + r[1] * heading[1]) / dist.max(1e-9);
-                seen += usize::from(dist <= RANGE && cos >= HALF_FOV.cos());
+                seen += usize::from(view.sees(*p));
             }
             let square = cs * cs / 12.0;
             let h = cs / 2.0;
