@@ -6,13 +6,16 @@
 //!
 //! Rows: `C,trial,step,rx,ry,mx,my,xx,xy,yy` per served component (covariance as served),
 //! `P,trial,step,x,y,obstacle` per kept V_t sample (about 256 per step), `F,trial,step,area`
-//! with the footprint area of V_t (m^2).
+//! with the footprint area of V_t (m^2). C rows come for every step with a map, P and F rows
+//! only for steps where V_t has samples.
 
 mod dump;
 
 fn main() {
     dump::Dump::from_args("set_dump").run(|t, sim, s, emit| {
-        if s.truth_points.is_empty() || !s.cells.contains(&1) {
+        // Components of every step with a map (offline fusion over time needs the steps
+        // without V_t too); samples and footprint only where V_t has some.
+        if !s.cells.contains(&1) {
             return;
         }
         let r = s.map.robot.position;
@@ -22,6 +25,9 @@ fn main() {
                 "C,{t},{},{},{},{},{},{xx},{xy},{yy}",
                 s.seq, r[0], r[1], c.mean[0], c.mean[1]
             ));
+        }
+        if s.truth_points.is_empty() {
+            return;
         }
         let stride = s.truth_points.len().div_ceil(256).max(1);
         for &o in sim.visible() {
