@@ -159,20 +159,11 @@ pub struct IpcConfig {
     /// (its horizontal field of view, out to its range), at any distance: the keep head can
     /// drop an obstacle in view (docs/RESULTS.md, session 12). Off by default.
     pub near_guard_in_view: bool,
-    /// A learned model's ellipses are refitted over the part of them the camera does not see
-    /// the floor of this frame (services/ipc/src/carve.rs; docs/RESULTS.md, session 13).
-    pub carve_seen_free: bool,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
-        Self {
-            rho: 0.95,
-            min_weight: 0.05,
-            near_guard_m: 1.0,
-            near_guard_in_view: false,
-            carve_seen_free: false,
-        }
+        Self { rho: 0.95, min_weight: 0.05, near_guard_m: 1.0, near_guard_in_view: false }
     }
 }
 

@@ -4,7 +4,6 @@
 
 pub mod assign;
 pub mod calibrate;
-pub mod carve;
 pub mod dataset;
 pub mod em;
 pub mod losses;

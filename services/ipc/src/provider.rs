@@ -136,8 +136,6 @@ pub struct Provider {
     points: Vec<[f64; 2]>,
     /// A learned model's guard (`ipc.near_guard_m` > 0).
     guard: Option<crate::nearby::Guard>,
-    /// A learned model's trimming by the free space seen (`ipc.carve_seen_free`).
-    carver: Option<crate::carve::Carver>,
 }
 
 impl Provider {
@@ -156,15 +154,9 @@ impl Provider {
                 false => guard,
             }
         });
-        let cam = &config.camera;
-        let carver = learned.as_ref().filter(|_| config.ipc.carve_seen_free).map(|l| {
-            let (hfov, vfov) = (cam.hfov_deg.to_radians(), cam.vfov_deg.to_radians());
-            crate::carve::Carver::new(l.grid, tau, hfov, vfov, cam.mount_height, cam.range_min)
-        });
         Ok(Self {
             kind,
             learned,
-            carver,
             tau,
             cell: config.grid.spec().cell_size as f64,
             spacing: config.truth.sample_spacing,
@@ -230,17 +222,13 @@ impl Provider {
                 let learned = self.learned.as_ref().expect("loaded in new");
                 let mut comps = learned.infer(header, cells);
                 comps.retain(|g| g.weight >= learned.least);
-                let r = &header.robot;
-                let pose = crate::slots::Pose {
-                    position: r.position.map(f64::from),
-                    velocity: r.velocity.map(f64::from),
-                    heading: r.heading as f64,
-                };
-                if let Some(carver) = &mut self.carver {
-                    carver.look(cells, &pose);
-                    carver.apply(&mut comps);
-                }
                 if let Some(guard) = &mut self.guard {
+                    let r = &header.robot;
+                    let pose = crate::slots::Pose {
+                        position: r.position.map(f64::from),
+                        velocity: r.velocity.map(f64::from),
+                        heading: r.heading as f64,
+                    };
                     guard.apply(&mut comps, cells, &pose, header.trace.trial, header.trace.seq);
                 }
                 (comps, |g| g.weight)
