@@ -207,6 +207,10 @@ pub struct PerceptionConfig {
     pub confirmed_frames: u32,
     /// Which returns inside a box mark the map.
     pub map: MapSource,
+    /// A detected box marks the map only when at least this many returns above `floor_height`
+    /// lie inside it: depth shows a box over bare floor (the error model's false boxes) to be
+    /// empty. 0 keeps every box (the maps of sessions 1-12; docs/RESULTS.md, session 13).
+    pub min_box_returns: u32,
 }
 
 /// What the occupancy map is made of.
@@ -290,6 +294,7 @@ impl Default for PerceptionConfig {
             memory_frames: 5,
             confirmed_frames: 50,
             map: MapSource::Boxes,
+            min_box_returns: 5,
         }
     }
 }
@@ -566,6 +571,7 @@ impl PerceptionConfig {
         in_range("perception.jitter_yaw_deg", self.jitter_yaw_deg, 0.0, 180.0)?;
         in_range_u("perception.memory_frames", self.memory_frames as u64, 1, 50)?;
         in_range_u("perception.confirmed_frames", self.confirmed_frames as u64, 0, 100_000)?;
+        in_range_u("perception.min_box_returns", self.min_box_returns as u64, 0, 100_000)?;
         Ok(())
     }
 }

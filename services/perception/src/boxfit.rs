@@ -41,6 +41,28 @@ impl DetectedBox {
     }
 }
 
+/// How far round a box (m, horizontally) its supporting returns may lie: the error model's
+/// jitter (centre sd 5 cm) moves a box off its cluster (a chair leg's 5 cm box lost all of
+/// them), a false box over bare floor stays bare.
+const SUPPORT_MARGIN: f32 = 0.2;
+
+/// Drops the boxes with fewer than `need` of the returns `above_floor` inside (or within
+/// `SUPPORT_MARGIN` of their sides; 0 keeps all): a box over bare floor holds floor returns
+/// only. Returns how many it dropped.
+pub fn drop_unsupported(boxes: &mut Vec<DetectedBox>, above_floor: &[[f32; 3]], need: usize) -> usize {
+    if need == 0 {
+        return 0;
+    }
+    let before = boxes.len();
+    boxes.retain(|b| {
+        let grown =
+            DetectedBox { half: [b.half[0] + SUPPORT_MARGIN, b.half[1] + SUPPORT_MARGIN, b.half[2]], ..*b };
+        let t = grown.tester();
+        above_floor.iter().filter(|p| t.contains(**p)).take(need).count() >= need
+    });
+    before - boxes.len()
+}
+
 #[derive(Debug, Clone, Copy)]
 pub struct BoxTester {
     center: [f32; 3],
@@ -132,6 +154,27 @@ pub fn fit_box(xyz: &[[f32; 3]], voxels: u32, scratch: &mut Vec<[f32; 2]>) -> De
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_box_over_bare_floor_is_dropped_and_one_round_furniture_kept() {
+        let b = |x: f32| DetectedBox {
+            center: [x, 0.0, 0.25],
+            half: [0.3, 0.3, 0.25],
+            yaw: 0.3,
+            voxels: 0,
+            false_positive: false,
+        };
+        // Returns above the floor: a seat at x = 2 (six of them) and one stray return at x = -2.
+        let above: Vec<[f32; 3]> =
+            (0..6).map(|i| [2.0 + 0.05 * i as f32, 0.1, 0.4]).chain([[-2.0, 0.0, 0.2]]).collect();
+        let mut boxes = vec![b(2.0), b(-2.0), b(0.0)];
+        assert_eq!(drop_unsupported(&mut boxes, &above, 5), 2);
+        assert_eq!(boxes.len(), 1);
+        assert_eq!(boxes[0].center[0], 2.0);
+        let mut all = vec![b(2.0), b(-2.0), b(0.0)];
+        assert_eq!(drop_unsupported(&mut all, &above, 0), 0, "0 keeps every box");
+        assert_eq!(all.len(), 3);
+    }
 
     #[test]
     fn a_rotated_rectangle_of_points_gets_its_own_box() {

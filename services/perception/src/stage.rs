@@ -7,7 +7,7 @@ use rand::SeedableRng;
 use shared_types::config::{Config, MapSource, PerceptionConfig};
 use shared_types::{CloudHeader, GridSpec, OccupancyHeader, Point, Stamp, Validate};
 
-use crate::boxfit::{DetectedBox, fit_box};
+use crate::boxfit::{DetectedBox, drop_unsupported, fit_box};
 use crate::cluster::Clusterer;
 use crate::errors::{Outcome, apply};
 
@@ -24,8 +24,10 @@ pub struct FrameReport {
     pub fitted: Vec<DetectedBox>,
     /// The error model's decision for each fitted box.
     pub outcomes: Vec<Outcome>,
-    /// Boxes after the error model: what y-hat is cut from.
+    /// Boxes after the error model and the support check: what y-hat is cut from.
     pub boxes: Vec<DetectedBox>,
+    /// Boxes the support check dropped (`perception.min_box_returns`).
+    pub unsupported: usize,
     pub yhat_points: usize,
     pub occupied_cells: usize,
     /// Why something was dropped or fell back, one line each.
@@ -237,6 +239,7 @@ impl Perception {
             r.boxes = r.fitted.clone();
         }
 
+        r.unsupported = drop_unsupported(&mut r.boxes, &self.obstacle_pts, self.cfg.min_box_returns as usize);
         clock.lap(&mut r.phase_ns[3]);
         let surfaces = self.cfg.map == MapSource::Surfaces;
         let floor_in_map: &[[f32; 3]] = if surfaces { &[] } else { &self.floor_pts };

@@ -116,6 +116,8 @@ fn error_rates_match_the_configuration() {
     // Larger rates than the defaults make the comparison sharper on a few hundred frames.
     config.perception.miss_base = 0.2;
     config.perception.false_box_rate = 0.3;
+    // The error model's own rates: no support check after it.
+    config.perception.min_box_returns = 0;
     let cfg = config.perception.clone();
     let mut perception = cpu_perception(&config);
     let mut cells = vec![0u8; config.grid.spec().len()];
@@ -169,6 +171,35 @@ fn error_rates_match_the_configuration() {
     let p = cfg.false_box_rate;
     let fb_sd = (n_frames as f64 * p * (1.0 - p)).sqrt();
     assert!((false_boxes as f64 - n_frames as f64 * p).abs() <= 4.0 * fb_sd, "{false_boxes} false boxes");
+}
+
+#[test]
+fn the_support_check_drops_false_boxes_over_bare_floor_and_no_real_box() {
+    let mut config = Config::default();
+    config.perception.false_box_rate = 0.5;
+    assert!(config.perception.min_box_returns > 0, "on by default");
+    let mut off = config.clone();
+    off.perception.min_box_returns = 0;
+    let (mut checked, mut unchecked) = (cpu_perception(&config), cpu_perception(&off));
+    let mut cells = vec![0u8; config.grid.spec().len()];
+    let (mut false_before, mut false_after, mut dropped) = (0, 0, 0);
+    for f in frames(&config, 0..25) {
+        let a = checked.step(&f.header, &f.points, &mut cells);
+        let b = unchecked.step(&f.header, &f.points, &mut cells);
+        let real = |r: &gmipc_perception::FrameReport| -> Vec<DetectedBox> {
+            r.boxes.iter().filter(|b| !b.false_positive).copied().collect()
+        };
+        assert_eq!(real(&a), real(&b), "frame {}: a real box was dropped", f.sim_index);
+        false_before += b.boxes.iter().filter(|b| b.false_positive).count();
+        false_after += a.boxes.iter().filter(|b| b.false_positive).count();
+        dropped += a.unsupported;
+        assert_eq!(b.unsupported, 0);
+    }
+    println!("false boxes {false_before} without the check, {false_after} with it ({dropped} dropped)");
+    assert!(false_before >= 50, "{false_before}");
+    assert_eq!(dropped, false_before - false_after);
+    // Only a false box on or beside furniture (within the support margin) keeps returns.
+    assert!(false_after * 5 <= false_before, "{false_after} of {false_before} kept");
 }
 
 #[test]
