@@ -14,7 +14,9 @@ import numpy as np
 TAU = 5.991464547107979  # chi2_2(0.95)
 
 
-def load(path):
+def rows(path):
+    """set_dump's rows per (trial, step): components (rx, ry, mx, my, xx, xy, yy), V_t samples
+    (x, y) and the footprint area."""
     comps, pts, foot = collections.defaultdict(list), collections.defaultdict(list), {}
     for line in open(path):
         f = line.rstrip().split(",")
@@ -25,6 +27,11 @@ def load(path):
             pts[key].append([float(f[3]), float(f[4])])
         elif f[0] == "F":
             foot[key] = float(f[3])
+    return comps, pts, foot
+
+
+def load(path):
+    comps, pts, foot = rows(path)
     return [(k, np.array(comps[k]), np.array(pts[k]), foot[k]) for k in foot if k in comps and k in pts]
 
 

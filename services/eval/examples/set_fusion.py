@@ -10,27 +10,19 @@ and the sum of the ellipse areas over the footprint at that r (an upper bound of
 
 With `union` the earlier step's ellipses join the current ones instead (no intersection).
 """
-import collections
 import sys
 
 import numpy as np
 
-TAU = 5.991464547107979
+from set_family import TAU, conformal, rows
+
 LAMS = np.linspace(0.0, 1.0, 21)
 
 
 def load(path):
-    comps, pts, foot = collections.defaultdict(list), collections.defaultdict(list), {}
-    for line in open(path):
-        f = line.rstrip().split(",")
-        key = (int(f[1]), int(f[2]))
-        if f[0] == "C":
-            comps[key].append([float(x) for x in f[5:]])
-        elif f[0] == "P":
-            pts[key].append([float(f[3]), float(f[4])])
-        elif f[0] == "F":
-            foot[key] = float(f[3])
-    return {k: np.array(v) for k, v in comps.items()}, {k: np.array(v) for k, v in pts.items()}, foot
+    comps, pts, foot = rows(path)
+    # Without the robot position: centres and covariances only.
+    return {k: np.array(v)[:, 2:] for k, v in comps.items()}, {k: np.array(v) for k, v in pts.items()}, foot
 
 
 def ellipses(c):
@@ -113,11 +105,6 @@ def need(pc, x):
         else:
             lo = mid
     return hi
-
-
-def conformal(scores, eps):
-    s = np.sort(scores)
-    return s[min(int(np.ceil((len(s) + 1) * (1 - eps))), len(s)) - 1]
 
 
 def main():
