@@ -183,13 +183,15 @@ fn or_nan(v: Option<f64>) -> f64 {
 /// One line of the figures that matter.
 pub fn validity_line(d: &ValidityReport) -> String {
     format!(
-        "{} on {} ({} trials): inclusion all {:.4}, final {:.4}; valid steps all {:.1} %, final {:.1} %; area ratio all steps median {:.2} (p90 {:.2}), spurious {:.3}; compactness {:.3}/m^2, area ratio {:.2}, precision {:.3}; Lemma 1 bound {:.4} (measured miscoverage {:.4})",
+        "{} on {} ({} trials): inclusion all {:.4}, final {:.4}; valid steps all {:.1} % (trials' 95 % interval {:.1}-{:.1}), final {:.1} %; area ratio all steps median {:.2} (p90 {:.2}), spurious {:.3}; compactness {:.3}/m^2, area ratio {:.2}, precision {:.3}; Lemma 1 bound {:.4} (measured miscoverage {:.4})",
         d.model,
         d.scenario,
         d.trials,
         d.inclusion_all,
         d.inclusion_final,
         d.valid_steps_all_pct,
+        d.valid_steps_all_pct_trials95[0],
+        d.valid_steps_all_pct_trials95[1],
         d.valid_steps_final_pct,
         or_nan(d.area_ratio_all_median),
         or_nan(d.area_ratio_all_p90),

@@ -345,6 +345,8 @@ mod tests {
             valid_steps_all_pct: 97.5,
             valid_steps_final_pct_wilson95: [90.0, 100.0],
             valid_steps_all_pct_wilson95: [96.0, 98.0],
+            valid_steps_all_pct_trials95: [94.0, 99.0],
+            invalid_steps_by_trial: vec![3, 0],
             invalid_steps: InvalidSteps { nothing_served: 1, none_covered: 0, partly_covered: 2 },
             inclusion_perceived: 0.99,
             valid_steps_perceived_pct: 98.0,

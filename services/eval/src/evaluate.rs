@@ -10,7 +10,7 @@ use shared_types::config::{ComputePolicy, Config};
 use shared_types::{Component, Point2};
 
 use crate::areas::{SAMPLES, STEP_SAMPLES, clipped_union, solved_confidence, step_areas};
-use crate::metrics::{inclusion_rate, wilson};
+use crate::metrics::{group_bootstrap, inclusion_rate, wilson};
 use crate::report::{ConfidenceReport, InvalidSteps, Lemma1, NavReport, ValidityReport};
 use crate::runner::{Trial, run_trial_with};
 
@@ -18,6 +18,8 @@ use crate::runner::{Trial, run_trial_with};
 pub const VALID_INCLUSION: f64 = 0.95;
 /// Table IV's target area: this factor times the visible footprint area.
 pub const CONFIDENCE_AREA_FACTOR: f64 = 1.5;
+/// Trial resamples behind `valid_steps_all_pct_trials95`.
+const BOOTSTRAP_RESAMPLES: usize = 2000;
 /// Table IV aggregates over steps: every this many steps with V_t are solved.
 pub const CONFIDENCE_STRIDE: usize = 20;
 /// Samples per area in the bisection: the box holds the ellipses at rho = 0.9999, so the union
@@ -177,6 +179,8 @@ struct ValidityAcc {
     /// Per sampled step: trial, step, inclusion, V_t footprint (m^2), union (m^2), spurious
     /// fraction, components served.
     rows: Vec<[f64; 7]>,
+    /// Per trial: valid steps, steps.
+    per_trial: Vec<[usize; 2]>,
 }
 
 /// Columns of `validity_steps.csv` (the rows of ValidityAcc).
@@ -217,6 +221,8 @@ impl ValidityAcc {
             self.trial_miss.push(1.0 - mean(&seen.iter().map(|s| s.inclusion).collect::<Vec<_>>()));
         }
         self.all.extend(seen.iter().map(|s| s.inclusion));
+        let valid = seen.iter().filter(|s| s.inclusion >= VALID_INCLUSION).count();
+        self.per_trial.push([valid, seen.len()]);
         self.perceived.extend(seen.iter().filter(|s| s.perceived).map(|s| s.inclusion));
         let last = seen.len().saturating_sub(1);
         for (i, s) in seen.iter().enumerate().filter(|(i, _)| i % AREA_STRIDE == 0 || *i == last) {
@@ -261,6 +267,9 @@ impl ValidityAcc {
             valid_steps_all_pct: pct(va, all.len()),
             valid_steps_final_pct_wilson95: wilson(vf, finals.len()).map(|v| 100.0 * v),
             valid_steps_all_pct_wilson95: wilson(va, all.len()).map(|v| 100.0 * v),
+            valid_steps_all_pct_trials95: group_bootstrap(&self.per_trial, BOOTSTRAP_RESAMPLES)
+                .map(|v| 100.0 * v),
+            invalid_steps_by_trial: self.per_trial.iter().map(|t| t[1] - t[0]).collect(),
             invalid_steps: InvalidSteps {
                 nothing_served: self.invalid[0],
                 none_covered: self.invalid[1],

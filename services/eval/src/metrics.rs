@@ -56,6 +56,32 @@ pub fn wilson(successes: usize, n: usize) -> [f64; 2] {
     [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
+/// 95 % percentile-bootstrap interval of the pooled rate sum(successes) / sum(n) over groups
+/// `(successes, n)` resampled whole (trials, not steps: the steps of one trial are not
+/// independent, so a step-level interval such as `wilson` is far too narrow for them).
+/// Deterministic: the resampling uses a fixed seed.
+pub fn group_bootstrap(groups: &[[usize; 2]], resamples: usize) -> [f64; 2] {
+    use rand::{Rng, SeedableRng};
+    if groups.iter().map(|g| g[1]).sum::<usize>() == 0 || resamples == 0 {
+        return [0.0, 1.0];
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0x6d69_7063);
+    let mut rates: Vec<f64> = (0..resamples)
+        .map(|_| {
+            let (mut k, mut n) = (0usize, 0usize);
+            for _ in 0..groups.len() {
+                let g = groups[rng.random_range(0..groups.len())];
+                k += g[0];
+                n += g[1];
+            }
+            if n == 0 { 1.0 } else { k as f64 / n as f64 }
+        })
+        .collect();
+    rates.sort_by(f64::total_cmp);
+    let at = |q: f64| rates[((q * resamples as f64) as usize).min(resamples - 1)];
+    [at(0.025), at(0.975)]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -83,5 +109,23 @@ mod tests {
         let [lo, hi] = wilson(19, 20);
         assert!((lo - 0.7639).abs() < 1e-3 && (hi - 0.9911).abs() < 1e-3, "{lo} {hi}");
         assert_eq!(wilson(0, 0), [0.0, 1.0]);
+    }
+
+    #[test]
+    fn a_rate_carried_by_one_group_gets_a_wide_trial_interval() {
+        // 20 trials of 100 steps, 96 % valid in all: every trial alike, or all 80 invalid
+        // steps in one trial. Wilson over the 2,000 steps is the same for both.
+        let even = vec![[96, 100]; 20];
+        let mut one = vec![[100, 100]; 20];
+        one[7] = [20, 100];
+        let [lo_e, hi_e] = group_bootstrap(&even, 2000);
+        let [lo_o, hi_o] = group_bootstrap(&one, 2000);
+        assert!((lo_e - 0.96).abs() < 1e-9 && (hi_e - 0.96).abs() < 1e-9, "{lo_e} {hi_e}");
+        // One bad trial in 20: resamples hold it 0-3 times, so the rate spans about 88-100 %.
+        assert!(lo_o < 0.92 && hi_o > 0.99 && hi_o <= 1.0, "{lo_o} {hi_o}");
+        let [w_lo, w_hi] = wilson(1920, 2000);
+        assert!(w_hi - w_lo < 0.02 && hi_o - lo_o > 0.06, "{w_lo} {w_hi}");
+        assert_eq!(group_bootstrap(&[], 100), [0.0, 1.0]);
+        assert_eq!(group_bootstrap(&one, 2000), [lo_o, hi_o], "deterministic");
     }
 }

@@ -28,6 +28,15 @@ pub struct ValidityReport {
     pub valid_steps_all_pct: f64,
     pub valid_steps_final_pct_wilson95: [f64; 2],
     pub valid_steps_all_pct_wilson95: [f64; 2],
+    /// 95 % interval of `valid_steps_all_pct` with the trial as the unit (percentile bootstrap
+    /// over trials): the steps of a trial are not independent, and a few hard trials hold
+    /// most invalid steps, so this is the interval to read against a bar; the Wilson interval
+    /// above treats every step as independent. Absent from files before session 14.
+    #[serde(default)]
+    pub valid_steps_all_pct_trials95: [f64; 2],
+    /// Invalid steps of each trial, in trial order.
+    #[serde(default)]
+    pub invalid_steps_by_trial: Vec<usize>,
     pub invalid_steps: InvalidSteps,
     pub inclusion_perceived: f64,
     pub valid_steps_perceived_pct: f64,
