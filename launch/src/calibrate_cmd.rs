@@ -127,13 +127,13 @@ fn calibrate(a: &Args, driven: &std::path::Path, info: persist::ModelInfo) -> Re
         .map_err(Failure::runtime)?;
     eprintln!();
     println!(
-        "{:>5} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7} {:>9} {:>9}",
-        "round", "scale", "factor", "next", "goals", "steps", "uncov", "valid_in", "incl_in"
+        "{:>5} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7} {:>9} {:>17} {:>9}",
+        "round", "scale", "factor", "next", "goals", "steps", "uncov", "valid_in", "(trials' 95 %)", "incl_in"
     );
     for (i, r) in rounds.iter().enumerate() {
         let c = &r.calibration;
         println!(
-            "{:>5} {:>8.3} {:>8.3} {:>8.3} {:>6} {:>7} {:>7} {:>8.1}% {:>9.4}",
+            "{:>5} {:>8.3} {:>8.3} {:>8.3} {:>6} {:>7} {:>7} {:>8.1}% {:>17} {:>9.4}",
             i + 1,
             r.scale_in,
             r.factor,
@@ -142,6 +142,7 @@ fn calibrate(a: &Args, driven: &std::path::Path, info: persist::ModelInfo) -> Re
             c.samples,
             c.uncoverable,
             100.0 * c.valid_before,
+            format!("{:.1}-{:.1} %", 100.0 * r.valid_before_trials95[0], 100.0 * r.valid_before_trials95[1]),
             c.inclusion_before
         );
     }

@@ -12,7 +12,7 @@
 use std::ops::Range;
 use std::path::Path;
 
-use gmipc_ipc::calibrate::{Calibration, calibrate_targets};
+use gmipc_ipc::calibrate::{Calibration, calibrate_targets, valid_steps};
 use gmipc_ipc::{Provider, ProviderKind};
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
@@ -20,7 +20,7 @@ use serde::Serialize;
 use shared_types::Point2;
 use shared_types::config::{ComputePolicy, Config};
 
-use crate::metrics::Precisions;
+use crate::metrics::{Precisions, group_bootstrap};
 
 /// Scores use V_t thinned evenly to at most this many samples per step.
 pub const MAX_SCORED_POINTS: usize = 1024;
@@ -37,7 +37,14 @@ pub struct Round {
     pub goals: usize,
     pub trials: usize,
     pub calibration: Calibration,
+    /// 95 % interval of `calibration.valid_before` with the trial as the unit (bootstrap over
+    /// trials): the steps of one trial are not independent, so this says how far another set
+    /// of trials may be from the figure.
+    pub valid_before_trials95: [f64; 2],
 }
+
+/// Trial resamples behind `Round::valid_before_trials95`.
+const BOOTSTRAP_RESAMPLES: usize = 2000;
 
 /// A round shrinks the scale by at most this factor.
 pub const MIN_FACTOR: f64 = 0.5;
@@ -65,15 +72,15 @@ fn needed(prec: &Precisions, p: &Point2, tau: f64) -> f64 {
 }
 
 /// Per step with a visible obstacle of the trials in `seeds`, driven by `provider()`: the scale
-/// each V_t sample needs relative to what was served. Also the number of trials that reached
-/// the goal.
+/// each V_t sample needs relative to what was served, each trial's steps one entry. Also the
+/// number of trials that reached the goal.
 fn drive(
     provider: &(impl Fn() -> Result<Provider, String> + Sync),
     scenario: Scenario,
     seeds: Range<u64>,
     config: &Config,
     tick: &(impl Fn() + Sync),
-) -> Result<(Vec<Vec<f64>>, usize), String> {
+) -> Result<(Vec<Vec<Vec<f64>>>, usize), String> {
     let tau = shared_types::chi2_2(config.ipc.rho);
     let (mut needs, mut goals) = (Vec::new(), 0);
     let mut provider = provider()?;
@@ -102,7 +109,7 @@ fn drive(
             },
         );
         goals += usize::from(trial.result.success);
-        needs.extend(steps);
+        needs.push(steps);
         tick();
     }
     Ok((needs, goals))
@@ -134,8 +141,10 @@ pub fn recalibrate(
             let b = drive(&make, req.scenario, mid..req.seeds.end, req.config, &tick);
             (a.join().unwrap_or_else(|_| Err("a calibration thread panicked".into())), b)
         });
-        let ((mut needs, ga), (nb, gb)) = (a?, b?);
-        needs.extend(nb);
+        let ((mut trials, ga), (nb, gb)) = (a?, b?);
+        trials.extend(nb);
+        let per_trial: Vec<[usize; 2]> = trials.iter().map(|t| valid_steps(t, 1.0, req.point_quantile)).collect();
+        let needs: Vec<Vec<f64>> = trials.into_iter().flatten().collect();
         // Unlike training's calibration, this one may shrink (the trials measured the served
         // sets), by at most half a round so that one lucky round cannot collapse the sets.
         let mut c = calibrate_targets(&needs, req.point_quantile, req.epsilon, req.miss, MIN_FACTOR)?;
@@ -153,6 +162,7 @@ pub fn recalibrate(
             goals: ga + gb,
             trials: req.seeds.clone().count(),
             calibration: c,
+            valid_before_trials95: group_bootstrap(&per_trial, BOOTSTRAP_RESAMPLES),
         };
         scale = round.scale_out;
         let settled = (factor - 1.0).abs() <= req.tolerance;

@@ -110,6 +110,14 @@ fn step_score(need: &[f64], q: f64) -> f64 {
     v[i]
 }
 
+/// (valid, served) steps of `need` at `scale`: a served step is valid when at least `q` of its
+/// samples are covered. Nothing-served steps (empty rows) count in neither.
+pub fn valid_steps(need: &[Vec<f64>], scale: f64, q: f64) -> [usize; 2] {
+    let served = need.iter().filter(|s| !s.is_empty());
+    let valid = served.clone().filter(|s| s.iter().filter(|&&d| d <= scale).count() as f64 / s.len() as f64 >= q);
+    [valid.count(), served.count()]
+}
+
 fn measure(need: &[Vec<f64>], scale: f64, q: f64) -> (f64, f64) {
     let rates: Vec<f64> = need
         .iter()
@@ -251,6 +259,11 @@ mod tests {
         assert_eq!(c.scale, 9.0);
         assert!((c.valid_after - 0.9).abs() < 1e-12);
         assert!((c.valid_before - 0.1).abs() < 1e-12);
+        // The same count, and an empty (nothing served) step in neither.
+        let mut with_empty = need.clone();
+        with_empty.push(Vec::new());
+        assert_eq!(valid_steps(&with_empty, 1.0, 1.0), [1, 10]);
+        assert_eq!(valid_steps(&with_empty, 9.0, 1.0), [9, 10]);
     }
 
     #[test]
