@@ -10,7 +10,7 @@ use shared_types::config::{ComputePolicy, Config};
 use shared_types::{Component, Point2};
 
 use crate::areas::{SAMPLES, STEP_SAMPLES, clipped_union, solved_confidence, step_areas};
-use crate::metrics::{group_bootstrap, inclusion_rate, wilson};
+use crate::metrics::{BOOTSTRAP_RESAMPLES, group_bootstrap, inclusion_rate, wilson};
 use crate::report::{ConfidenceReport, InvalidSteps, Lemma1, NavReport, ValidityReport};
 use crate::runner::{Trial, run_trial_with};
 
@@ -18,8 +18,6 @@ use crate::runner::{Trial, run_trial_with};
 pub const VALID_INCLUSION: f64 = 0.95;
 /// Table IV's target area: this factor times the visible footprint area.
 pub const CONFIDENCE_AREA_FACTOR: f64 = 1.5;
-/// Trial resamples behind `valid_steps_all_pct_trials95`.
-const BOOTSTRAP_RESAMPLES: usize = 2000;
 /// Table IV aggregates over steps: every this many steps with V_t are solved.
 pub const CONFIDENCE_STRIDE: usize = 20;
 /// Samples per area in the bisection: the box holds the ellipses at rho = 0.9999, so the union

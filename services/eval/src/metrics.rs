@@ -56,6 +56,9 @@ pub fn wilson(successes: usize, n: usize) -> [f64; 2] {
     [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
+/// Resamples behind every trial interval (`group_bootstrap`) of the reports.
+pub const BOOTSTRAP_RESAMPLES: usize = 2000;
+
 /// 95 % percentile-bootstrap interval of the pooled rate sum(successes) / sum(n) over groups
 /// `(successes, n)` resampled whole (trials, not steps: the steps of one trial are not
 /// independent, so a step-level interval such as `wilson` is far too narrow for them).

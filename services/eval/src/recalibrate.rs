@@ -20,7 +20,7 @@ use serde::Serialize;
 use shared_types::Point2;
 use shared_types::config::{ComputePolicy, Config};
 
-use crate::metrics::{Precisions, group_bootstrap};
+use crate::metrics::{BOOTSTRAP_RESAMPLES, Precisions, group_bootstrap};
 
 /// Scores use V_t thinned evenly to at most this many samples per step.
 pub const MAX_SCORED_POINTS: usize = 1024;
@@ -42,9 +42,6 @@ pub struct Round {
     /// of trials may be from the figure.
     pub valid_before_trials95: [f64; 2],
 }
-
-/// Trial resamples behind `Round::valid_before_trials95`.
-const BOOTSTRAP_RESAMPLES: usize = 2000;
 
 /// A round shrinks the scale by at most this factor.
 pub const MIN_FACTOR: f64 = 0.5;

@@ -113,19 +113,26 @@ fn step_score(need: &[f64], q: f64) -> f64 {
 /// (valid, served) steps of `need` at `scale`: a served step is valid when at least `q` of its
 /// samples are covered. Nothing-served steps (empty rows) count in neither.
 pub fn valid_steps(need: &[Vec<f64>], scale: f64, q: f64) -> [usize; 2] {
-    let served = need.iter().filter(|s| !s.is_empty());
-    let valid = served.clone().filter(|s| s.iter().filter(|&&d| d <= scale).count() as f64 / s.len() as f64 >= q);
-    [valid.count(), served.count()]
+    let rates = covered(need, scale);
+    [valid_of(&rates, q), rates.len()]
+}
+
+fn valid_of(rates: &[f64], q: f64) -> usize {
+    rates.iter().filter(|&&r| r >= q).count()
+}
+
+/// The covered fraction of each served step's samples at `scale`.
+fn covered(need: &[Vec<f64>], scale: f64) -> Vec<f64> {
+    need.iter()
+        .filter(|s| !s.is_empty())
+        .map(|s| s.iter().filter(|&&d| d <= scale).count() as f64 / s.len() as f64)
+        .collect()
 }
 
 fn measure(need: &[Vec<f64>], scale: f64, q: f64) -> (f64, f64) {
-    let rates: Vec<f64> = need
-        .iter()
-        .filter(|s| !s.is_empty())
-        .map(|s| s.iter().filter(|&&d| d <= scale).count() as f64 / s.len() as f64)
-        .collect();
+    let rates = covered(need, scale);
     let n = rates.len().max(1) as f64;
-    (rates.iter().sum::<f64>() / n, rates.iter().filter(|&&r| r >= q).count() as f64 / n)
+    (rates.iter().sum::<f64>() / n, valid_of(&rates, q) as f64 / n)
 }
 
 /// The smallest scale c at which the conformal-risk-control bound on the mean missed fraction
