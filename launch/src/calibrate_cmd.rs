@@ -128,7 +128,16 @@ fn calibrate(a: &Args, driven: &std::path::Path, info: persist::ModelInfo) -> Re
     eprintln!();
     println!(
         "{:>5} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7} {:>9} {:>17} {:>9}",
-        "round", "scale", "factor", "next", "goals", "steps", "uncov", "valid_in", "(trials' 95 %)", "incl_in"
+        "round",
+        "scale",
+        "factor",
+        "next",
+        "goals",
+        "steps",
+        "uncov",
+        "valid_in",
+        "(trials' 95 %)",
+        "incl_in"
     );
     for (i, r) in rounds.iter().enumerate() {
         let c = &r.calibration;

@@ -140,7 +140,8 @@ pub fn recalibrate(
         });
         let ((mut trials, ga), (nb, gb)) = (a?, b?);
         trials.extend(nb);
-        let per_trial: Vec<[usize; 2]> = trials.iter().map(|t| valid_steps(t, 1.0, req.point_quantile)).collect();
+        let per_trial: Vec<[usize; 2]> =
+            trials.iter().map(|t| valid_steps(t, 1.0, req.point_quantile)).collect();
         let needs: Vec<Vec<f64>> = trials.into_iter().flatten().collect();
         // Unlike training's calibration, this one may shrink (the trials measured the served
         // sets), by at most half a round so that one lucky round cannot collapse the sets.
