@@ -78,6 +78,10 @@ pub struct TrainArgs {
     /// samples need, hinged at 1: what calibration ranks).
     #[arg(long, default_value_t = 0.0, value_name = "W")]
     tail: f64,
+    /// Slot head: weight of the calibrated area (the batch's mean area at the scale its two
+    /// hardest steps in ten would need: what calibration will serve every step at).
+    #[arg(long, default_value_t = 0.0, value_name = "W")]
+    calibrated_area: f64,
     /// Slot head: a V_t sample may only be covered by the components of its own obstacle's
     /// clusters, and samples of an obstacle no cluster touches (perception missed it) are left
     /// out. Needs data written by a datagen that labels each sample with its obstacle.
@@ -269,6 +273,7 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
         ("--area", Some(args.area)),
         ("--keep", Some(args.keep)),
         ("--tail", Some(args.tail)),
+        ("--calibrated-area", Some(args.calibrated_area)),
     ] {
         if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) || (flag == "--smoothing" && v == Some(0.0)) {
             return Err(Failure::input(format!(
@@ -412,6 +417,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         area: if head == Head::Slots { args.area } else { 0.0 },
         keep: if head == Head::Slots { args.keep } else { 0.0 },
         tail: if head == Head::Slots { args.tail } else { 0.0 },
+        calibrated_area: if head == Head::Slots { args.calibrated_area } else { 0.0 },
         own_obstacles: args.own_obstacles,
         split_obstacles: args.split_obstacles,
         ..TrainOptions::default()

@@ -124,11 +124,35 @@ pub fn tail(
     tau: f64,
     frac: f64,
 ) -> Tensor<1> {
+    step_needs(m, points, mask, present, tau, frac).clamp_min(1.0).log()
+}
+
+/// Per step, the mean of the largest `frac` of the V_t samples' needed scales (`tail` before
+/// its hinge): about the scale at which the step is valid. [B].
+pub fn step_needs(
+    m: &MixtureTensors,
+    points: Tensor<3>,
+    mask: Tensor<2>,
+    present: Tensor<3>,
+    tau: f64,
+    frac: f64,
+) -> Tensor<1> {
     let [b, p, _] = points.dims();
     let absent = (present.neg() + 1.0) * 1e4;
     let need = (mahalanobis(m, points) / tau + absent).min_dim(2).reshape([b, p]) * mask;
     let top = ((p as f64 * frac).ceil() as usize).clamp(1, p);
-    need.topk(top, 1).mean_dim(1).reshape([b]).clamp_min(1.0).log()
+    need.topk(top, 1).mean_dim(1).reshape([b])
+}
+
+/// The batch's mean area at the scale calibration would serve it at: the mean of the `top`
+/// largest step needs (the batch's stand-in for the conformal quantile) times each step's
+/// area at scale 1 (`area` [B], `needs` [B]). Its gradient enlarges the hard steps' sets
+/// through the scale and shrinks every set through its area, so training weighs the two as
+/// serving will: a step no set covers cheaply inflates every step's set. [1].
+pub fn calibrated_area(area: Tensor<1>, needs: Tensor<1>, top: usize) -> Tensor<1> {
+    let [b] = needs.dims();
+    let scale = needs.topk(top.clamp(1, b), 0).mean();
+    area.mean() * scale
 }
 
 #[cfg(test)]
@@ -263,6 +287,17 @@ mod tests {
             0.0
         );
         assert!(scalar(tail(&unit(1.0, &d), inside, m2, t3(vec![0.0], [1, 1, 1], &d), 1.0, 0.5)) > 9.0);
+    }
+
+    #[test]
+    fn calibrated_area_is_the_mean_area_at_the_hardest_steps_scale() {
+        let d = dev();
+        let t1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v.clone(), [v.len()]), &d);
+        // Areas 1, 2, 3 (mean 2); needs 0.5, 4, 2: the top one sets the scale (4), top two 3.
+        let (area, needs) = (t1(vec![1.0, 2.0, 3.0]), t1(vec![0.5, 4.0, 2.0]));
+        assert!((scalar(calibrated_area(area.clone(), needs.clone(), 1)) - 8.0).abs() < 1e-5);
+        assert!((scalar(calibrated_area(area.clone(), needs.clone(), 2)) - 6.0).abs() < 1e-5);
+        assert!((scalar(calibrated_area(area, needs, 9)) - 2.0 * 6.5 / 3.0).abs() < 1e-5, "top clamps to B");
     }
 
     #[test]

@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::dataset::Split;
-use crate::losses::{MixtureTensors, empty, inclusion_by, nll, tail};
+use crate::losses::{MixtureTensors, calibrated_area, empty, inclusion_by, nll, step_needs, tail};
 use crate::model::{Architecture, GmIpc, STATE_FEATURES, state_features};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -48,6 +48,10 @@ pub struct TrainOptions {
     /// each step's V_t samples.
     #[serde(default)]
     pub tail: f64,
+    /// Slot heads only: weight of the calibrated area (losses::calibrated_area): the batch's
+    /// mean area at the scale its hardest `CALIBRATED_TOP` of steps would need.
+    #[serde(default)]
+    pub calibrated_area: f64,
     /// Slot heads only: each V_t sample may only be covered by the components of the clusters
     /// of its own obstacle (perceived cells within `KEEP_MARGIN`), and samples of an obstacle
     /// no cluster touches (a perception miss) are left out, so one cluster is never taught to
@@ -64,6 +68,10 @@ pub struct TrainOptions {
 /// The tail loss looks at this fraction of each step's samples: a step is valid with 95 % of
 /// V_t covered.
 pub const TAIL_FRACTION: f64 = 0.05;
+/// The calibrated area takes the batch's scale as the mean need of this fraction of its
+/// steps (at least one): with 16 steps, the two hardest, about the served quantile of a
+/// 40-trial calibration's per-trial worst steps.
+pub const CALIBRATED_TOP: f64 = 0.1;
 
 pub use crate::assign::KEEP_MARGIN;
 /// Footprint area of one V_t sample (m^2): the default lattice spacing squared.
@@ -91,6 +99,7 @@ impl Default for TrainOptions {
             area: 0.0,
             keep: 0.0,
             tail: 0.0,
+            calibrated_area: 0.0,
             own_obstacles: false,
             split_obstacles: false,
         }
@@ -309,10 +318,16 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
         if opts.keep > 0.0 {
             total = total + keep_loss(&m, inputs, b).mean() * opts.keep;
         }
+        let present = || allowed.clone().unwrap_or_else(|| inputs.component_mask.clone().unsqueeze_dim(1));
         if opts.tail > 0.0 {
-            let present = allowed.clone().unwrap_or_else(|| inputs.component_mask.clone().unsqueeze_dim(1));
-            let t = tail(&m, b.points.clone(), point_mask.clone(), present, tau, TAIL_FRACTION);
+            let t = tail(&m, b.points.clone(), point_mask.clone(), present(), tau, TAIL_FRACTION);
             total = total + t.mean() * opts.tail;
+        }
+        if opts.calibrated_area > 0.0 {
+            let needs = step_needs(&m, b.points.clone(), point_mask.clone(), present(), tau, TAIL_FRACTION);
+            let area = union_area_bound(&m, &inputs.component_mask, &b.footprint, tau);
+            let top = (CALIBRATED_TOP * needs.dims()[0] as f64).ceil() as usize;
+            total = total + calibrated_area(area, needs, top) * opts.calibrated_area;
         }
     }
     if opts.alpha > 0.0 {

@@ -102,6 +102,20 @@ fn the_slot_head_learns_to_reach_behind_what_it_sees() {
 }
 
 #[test]
+fn training_with_the_calibrated_area_still_learns_to_cover() {
+    let data = split(6, 0.0);
+    let device = Device::flex();
+    device.seed(3);
+    let o = TrainOptions { area: 0.05, keep: 0.2, learning_rate: 3e-3, ..opts() };
+    let with = TrainOptions { calibrated_area: 0.5, ..o };
+    let untrained = evaluate(&GmIpc::new(&slot_arch(), &device), &data, &with, &device);
+    let (model, logs) = train(&data, &data, &with, &slot_arch(), &device, |_| {}).unwrap();
+    assert!(logs.iter().all(|l| l.train_loss.is_finite()), "{logs:?}");
+    let trained = evaluate(&model, &data, &with, &device);
+    assert!(trained < 0.5 * untrained, "inclusion loss {untrained} -> {trained}");
+}
+
+#[test]
 fn a_tiny_training_run_drives_the_inclusion_loss_down() {
     let data = split(6, 0.0);
     let device = Device::flex();

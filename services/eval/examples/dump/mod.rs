@@ -37,8 +37,9 @@ impl Dump {
             Some(Ok(c)) => c,
             Some(Err(e)) => fail(2, e.to_string()),
         };
-        let provider =
-            Provider::new(ProviderKind::Model(model.into()), &config).unwrap_or_else(|e| fail(1, e));
+        // MODEL is a weights file, or `oracle` / `em`.
+        let kind: ProviderKind = model.parse().unwrap_or_else(|e| fail(2, format!("{e}")));
+        let provider = Provider::new(kind, &config).unwrap_or_else(|e| fail(1, e));
         let out = std::io::BufWriter::new(std::io::stdout().lock());
         Dump { config, provider, scenario, seeds: seed..seed + trials, out }
     }
