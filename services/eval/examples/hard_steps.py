@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
-from set_cover import TAU, load, scales  # noqa: E402
+from set_cover import TAU, load, scales  # noqa: E402  (set_cover imports set_family)
 
 
 def main():

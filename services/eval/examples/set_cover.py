@@ -13,23 +13,13 @@ import sys
 
 import numpy as np
 
-TAU = 5.991464547107979  # chi2_2(0.95)
+from set_family import TAU, conformal, rows
 
 
 def load(path):
     """(key, components, V_t samples, map cells, footprint area) per step with all four."""
-    comps, pts, cells, foot = (collections.defaultdict(list) for _ in range(4))
-    for line in open(path):
-        f = line.rstrip().split(",")
-        key = (int(f[1]), int(f[2]))
-        if f[0] == "C":
-            comps[key].append([float(x) for x in f[3:]])
-        elif f[0] == "P":
-            pts[key].append([float(f[3]), float(f[4])])
-        elif f[0] == "M":
-            cells[key].append([float(f[3]), float(f[4])])
-        elif f[0] == "F":
-            foot[key] = float(f[3])
+    cells = collections.defaultdict(list)
+    comps, pts, foot = rows(path, cells)
     keys = [k for k in foot if k in comps and k in pts and k in cells]
     return [(k, np.array(comps[k]), np.array(pts[k]), np.array(cells[k]), foot[k]) for k in keys]
 
@@ -42,16 +32,10 @@ def scales(c, points):
     return np.einsum("pki,kij,pkj->pk", dx, np.linalg.inv(s), dx).min(1) / TAU
 
 
-def conformal(scores, eps):
-    s = np.sort(scores)
-    return s[min(int(np.ceil((len(s) + 1) * (1 - eps))), len(s)) - 1]
-
-
 def main():
-    steps = load(sys.argv[1])
-    eps = float(sys.argv[2]) if len(sys.argv) > 2 else 0.02
+    steps, eps = load(sys.argv[1]), float(sys.argv[2]) if len(sys.argv) > 2 else 0.02
+    even = np.array([s[0][0] % 2 == 0 for s in steps])
     trial = np.array([s[0][0] for s in steps])
-    even = trial % 2 == 0
     need = np.array([np.quantile(scales(c, p), 0.95) for _, c, p, _, _ in steps])
     area = np.array([(np.pi * TAU * np.sqrt(c[:, 4] * c[:, 6] - c[:, 5] ** 2)).sum() / f for _, c, _, _, f in steps])
     qs = [0.5, 0.8, 0.9, 0.95, 1.0]

@@ -111,24 +111,16 @@ pub fn empty(
     masked_mean(p_union.clamp_min(0.0).powf_scalar(gamma) * log_not.neg(), mask)
 }
 
-/// The tail that split-conformal calibration ranks (slot heads): per step, the mean of the
-/// largest `frac` of the V_t samples' needed scales (d^2 / tau to the nearest component whose
-/// `present` [B, 1, K] is 1, or [B, P, K] per sample), hinged in log space at 1: zero when
-/// that tail is covered as trained, ln(scale) otherwise. It pushes on the samples that would
-/// set the calibrated scale.
-pub fn tail(
-    m: &MixtureTensors,
-    points: Tensor<3>,
-    mask: Tensor<2>,
-    present: Tensor<3>,
-    tau: f64,
-    frac: f64,
-) -> Tensor<1> {
-    step_needs(m, points, mask, present, tau, frac).clamp_min(1.0).log()
+/// The tail that split-conformal calibration ranks (slot heads), from `step_needs`: hinged in
+/// log space at 1, zero when a step's tail is covered as trained, ln(scale) otherwise. It
+/// pushes on the samples that would set the calibrated scale.
+pub fn tail(needs: Tensor<1>) -> Tensor<1> {
+    needs.clamp_min(1.0).log()
 }
 
-/// Per step, the mean of the largest `frac` of the V_t samples' needed scales (`tail` before
-/// its hinge): about the scale at which the step is valid. [B].
+/// Per step, the mean of the largest `frac` of the V_t samples' needed scales (d^2 / tau to the
+/// nearest component whose `present` [B, 1, K] is 1, or [B, P, K] per sample): about the
+/// scale at which the step is valid. [B].
 pub fn step_needs(
     m: &MixtureTensors,
     points: Tensor<3>,
@@ -277,16 +269,33 @@ mod tests {
         let pts = t3(vec![0.5, 0.0, 1.0, 0.0, 2.0, 0.0, 3.0, 0.0], [1, 4, 2], &d);
         let mask = t2(vec![1.0; 4], [1, 4], &d);
         let present = t2(vec![1.0], [1, 1], &d);
-        let got = scalar(tail(&unit(1.0, &d), pts.clone(), mask.clone(), present.unsqueeze_dim(1), 1.0, 0.5));
+        let got = scalar(tail(step_needs(
+            &unit(1.0, &d),
+            pts.clone(),
+            mask.clone(),
+            present.unsqueeze_dim(1),
+            1.0,
+            0.5,
+        )));
         assert!((got - 6.5f64.ln()).abs() < 1e-5, "{got}");
         // Covered tail: zero. An absent component covers nothing.
         let inside = t3(vec![0.1, 0.0, 0.2, 0.0], [1, 2, 2], &d);
         let m2 = t2(vec![1.0; 2], [1, 2], &d);
         assert_eq!(
-            scalar(tail(&unit(1.0, &d), inside.clone(), m2.clone(), t3(vec![1.0], [1, 1, 1], &d), 1.0, 0.5)),
+            scalar(tail(step_needs(
+                &unit(1.0, &d),
+                inside.clone(),
+                m2.clone(),
+                t3(vec![1.0], [1, 1, 1], &d),
+                1.0,
+                0.5
+            ))),
             0.0
         );
-        assert!(scalar(tail(&unit(1.0, &d), inside, m2, t3(vec![0.0], [1, 1, 1], &d), 1.0, 0.5)) > 9.0);
+        assert!(
+            scalar(tail(step_needs(&unit(1.0, &d), inside, m2, t3(vec![0.0], [1, 1, 1], &d), 1.0, 0.5)))
+                > 9.0
+        );
     }
 
     #[test]

@@ -69,8 +69,8 @@ pub struct TrainOptions {
 /// V_t covered.
 pub const TAIL_FRACTION: f64 = 0.05;
 /// The calibrated area takes the batch's scale as the mean need of this fraction of its
-/// steps (at least one): with 16 steps, the two hardest, about the served quantile of a
-/// 40-trial calibration's per-trial worst steps.
+/// steps (at least one): the two hardest of a batch of 16. A batch is too small for the
+/// served quantile itself (epsilon 0.02 would be its hardest step alone, and noisy).
 pub const CALIBRATED_TOP: f64 = 0.1;
 
 pub use crate::assign::KEEP_MARGIN;
@@ -318,16 +318,17 @@ pub fn losses(model: &GmIpc, b: &Batch, opts: &TrainOptions) -> (Tensor<1>, Tens
         if opts.keep > 0.0 {
             total = total + keep_loss(&m, inputs, b).mean() * opts.keep;
         }
-        let present = || allowed.clone().unwrap_or_else(|| inputs.component_mask.clone().unsqueeze_dim(1));
-        if opts.tail > 0.0 {
-            let t = tail(&m, b.points.clone(), point_mask.clone(), present(), tau, TAIL_FRACTION);
-            total = total + t.mean() * opts.tail;
-        }
-        if opts.calibrated_area > 0.0 {
-            let needs = step_needs(&m, b.points.clone(), point_mask.clone(), present(), tau, TAIL_FRACTION);
-            let area = union_area_bound(&m, &inputs.component_mask, &b.footprint, tau);
-            let top = (CALIBRATED_TOP * needs.dims()[0] as f64).ceil() as usize;
-            total = total + calibrated_area(area, needs, top) * opts.calibrated_area;
+        if opts.tail > 0.0 || opts.calibrated_area > 0.0 {
+            let present = allowed.clone().unwrap_or_else(|| inputs.component_mask.clone().unsqueeze_dim(1));
+            let needs = step_needs(&m, b.points.clone(), point_mask.clone(), present, tau, TAIL_FRACTION);
+            if opts.tail > 0.0 {
+                total = total + tail(needs.clone()).mean() * opts.tail;
+            }
+            if opts.calibrated_area > 0.0 {
+                let area = union_area_bound(&m, &inputs.component_mask, &b.footprint, tau);
+                let top = (CALIBRATED_TOP * needs.dims()[0] as f64).ceil() as usize;
+                total = total + calibrated_area(area, needs, top) * opts.calibrated_area;
+            }
         }
     }
     if opts.alpha > 0.0 {
