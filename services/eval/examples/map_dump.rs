@@ -19,17 +19,10 @@ fn main() {
         let free = sim.truth().free_cells();
         let occupied = s.cells.iter().filter(|&&c| c == 1).count();
         let spurious = s.cells.iter().zip(free).filter(|&(&c, &f)| c == 1 && f == 1).count();
-        let g = &s.map.grid;
         let on = s
             .truth_points
             .iter()
-            .filter(|p| {
-                let i = ((p.x - g.origin[0]) / g.cell_size).floor() as i64;
-                let j = ((p.y - g.origin[1]) / g.cell_size).floor() as i64;
-                (0..g.cells_x as i64).contains(&i)
-                    && (0..g.cells_y as i64).contains(&j)
-                    && s.cells[(j * g.cells_x as i64 + i) as usize] == 1
-            })
+            .filter(|p| s.map.grid.cell_of(p.x, p.y).is_some_and(|i| s.cells[i] == 1))
             .count();
         emit(format_args!("{t},{},{occupied},{spurious},{},{on}", s.seq, s.truth_points.len()));
     });
