@@ -92,6 +92,11 @@ pub struct TrainArgs {
     /// the obstacle, so a cluster's two components cover one wing each.
     #[arg(long, requires = "own_obstacles")]
     split_obstacles: bool,
+    /// Slot head: each cluster's slot also reads its shape, how full each ninth of its extent
+    /// (in the view frame) is, so the network can tell which corner of an L-sofa is open.
+    /// Saved in the model's architecture; older files read as without it.
+    #[arg(long)]
+    slot_shape: bool,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -266,6 +271,9 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
             args.components
         )));
     }
+    if args.slot_shape && head != Head::Slots {
+        return Err(Failure::input("--slot-shape needs --head slots (the attention head has no clusters)"));
+    }
     for (flag, v) in [
         ("--alpha", args.alpha),
         ("--beta", args.beta),
@@ -428,6 +436,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         fusion: if head == Head::Slots { SLOT_HIDDEN } else { 256 },
         max_trace: args.max_trace,
         head,
+        slot_shape: args.slot_shape,
     };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

@@ -22,6 +22,7 @@ fn model_file(tag: &str) -> PathBuf {
         fusion: 64,
         max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
         head: Default::default(),
+        slot_shape: false,
     };
     let info = ModelInfo {
         format: persist::FORMAT.into(),

@@ -485,6 +485,7 @@ fn train_bench(mut args: TrainBenchArgs) -> Result<(), Failure> {
         fusion: 256,
         max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
         head: Default::default(),
+        slot_shape: false,
     };
     let split = synthetic_split(64, 128);
     let plain = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;

@@ -195,6 +195,7 @@ mod tests {
             bounds: (c, c),
             neighbour: 5.0,
             members: vec![c],
+            shape: [1.0; crate::slots::SHAPE_FEATURES],
         }
     }
 

@@ -60,6 +60,11 @@ pub struct Architecture {
     /// Where components come from; files without it have the attention head.
     #[serde(default, skip_serializing_if = "Head::is_attention")]
     pub head: Head,
+    /// Slot head only: each slot also reads its cluster's shape (crate::slots::SHAPE_FEATURES:
+    /// how full each ninth of its view-frame extent is), so it can tell which corner of an L is
+    /// open. Files without it were trained without.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub slot_shape: bool,
 }
 
 /// How a network places its components.

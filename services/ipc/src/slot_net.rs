@@ -15,7 +15,7 @@ use burn::tensor::activation::sigmoid;
 
 use crate::losses::MixtureTensors;
 use crate::model::{Architecture, RIDGE, STATE_FEATURES};
-use crate::slots::{Pose, SLOT_FEATURES, Slot, extract};
+use crate::slots::{Pose, SHAPE_FEATURES, SLOT_FEATURES, Slot, extract};
 use shared_types::ARENA_HALF;
 
 /// Components per slot: an L-shaped cluster needs two.
@@ -42,6 +42,8 @@ pub struct SlotNet {
     out: Linear,
     relu: Relu,
     slots: usize,
+    /// Whether each slot also reads its cluster's shape (Architecture::slot_shape).
+    shape: bool,
 }
 
 /// The slots of one batch as constant tensors, and the clusters they came from.
@@ -68,7 +70,7 @@ pub fn pose_of(f: &[f32]) -> Pose {
 impl SlotNet {
     pub fn new(arch: &Architecture, device: &Device) -> Self {
         let h = arch.fusion;
-        let inputs = SLOT_FEATURES + STATE_FEATURES;
+        let inputs = Self::slot_inputs(arch.slot_shape) + STATE_FEATURES;
         Self {
             input: LinearConfig::new(inputs, h).init(device),
             hidden: LinearConfig::new(2 * h, h).init(device),
@@ -76,7 +78,13 @@ impl SlotNet {
             out: LinearConfig::new(h, RAW * PER_SLOT).init(device),
             relu: Relu::new(),
             slots: arch.components.div_ceil(PER_SLOT),
+            shape: arch.slot_shape,
         }
+    }
+
+    /// Features each slot contributes before the robot state.
+    fn slot_inputs(shape: bool) -> usize {
+        SLOT_FEATURES + if shape { SHAPE_FEATURES } else { 0 }
     }
 
     pub fn components(&self) -> usize {
@@ -124,7 +132,9 @@ impl SlotNet {
     ) -> SlotInputs {
         let device = device.clone();
         let (s, k) = (self.slots, self.components());
-        let mut feats = vec![0f32; b * s * (SLOT_FEATURES + STATE_FEATURES)];
+        let own = Self::slot_inputs(self.shape);
+        let width = own + STATE_FEATURES;
+        let mut feats = vec![0f32; b * s * width];
         let mut mask = vec![0f32; b * s];
         let mut anchor = vec![PARKED; b * k * 2];
         let mut axis = vec![0f32; b * k * 2];
@@ -143,10 +153,14 @@ impl SlotNet {
                 axis[(n * k + c) * 2] = 1.0;
             }
             for (j, slot) in found.iter().enumerate() {
-                let f = &mut feats[(n * s + j) * (SLOT_FEATURES + STATE_FEATURES)..]
-                    [..SLOT_FEATURES + STATE_FEATURES];
+                let f = &mut feats[(n * s + j) * width..][..width];
                 f[..SLOT_FEATURES].copy_from_slice(&slot.features(&pose, found.len()));
-                f[SLOT_FEATURES..].copy_from_slice(state);
+                if self.shape {
+                    for (d, &v) in f[SLOT_FEATURES..own].iter_mut().zip(&slot.shape) {
+                        *d = v as f32;
+                    }
+                }
+                f[own..].copy_from_slice(state);
                 mask[n * s + j] = 1.0;
                 for c in 0..PER_SLOT {
                     let i = n * k + j * PER_SLOT + c;
@@ -161,7 +175,7 @@ impl SlotNet {
         let t3 = |v: Vec<f32>, d: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v, d), &device);
         SlotInputs {
             slots: all,
-            features: t3(feats, [b, s, SLOT_FEATURES + STATE_FEATURES]),
+            features: t3(feats, [b, s, width]),
             mask: t3(mask, [b, s, 1]),
             anchor: t3(anchor, [b, k, 2]),
             axis: t3(axis, [b, k, 2]),
@@ -220,7 +234,14 @@ mod tests {
     use crate::model::{GmIpc, Head, state_features};
 
     fn arch() -> Architecture {
-        Architecture { components: 4, grid: 64, fusion: 16, max_trace: 1.0, head: Head::Slots }
+        Architecture {
+            components: 4,
+            grid: 64,
+            fusion: 16,
+            max_trace: 1.0,
+            head: Head::Slots,
+            slot_shape: false,
+        }
     }
 
     fn values<const D: usize>(t: Tensor<D>) -> Vec<f64> {
@@ -275,6 +296,7 @@ mod tests {
         let state = state_features(&[0.5, -3.0, 0.1, 0.2, 0.0, 4.0, 1.2]);
         for model in [
             GmIpc::new(&arch(), &device),
+            GmIpc::new(&Architecture { slot_shape: true, ..arch() }, &device),
             GmIpc::new(&Architecture { head: Head::Attention, ..arch() }, &device),
         ] {
             let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();

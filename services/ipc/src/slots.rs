@@ -11,6 +11,9 @@
 pub const LINK_CELLS: i64 = 2;
 /// Features per slot (see `Slot::features`).
 pub const SLOT_FEATURES: usize = 18;
+/// The shape features (`Slot::shape`): a SHAPE_SIDE x SHAPE_SIDE grid over the cluster's extent.
+pub const SHAPE_SIDE: usize = 3;
+pub const SHAPE_FEATURES: usize = SHAPE_SIDE * SHAPE_SIDE;
 /// Camera half field of view (rad) and range (m), for the in-view feature.
 const HALF_FOV: f64 = std::f64::consts::FRAC_PI_4;
 const RANGE: f64 = 6.0;
@@ -36,6 +39,10 @@ pub struct Slot {
     pub neighbour: f64,
     /// Centres of its cells (m).
     pub members: Vec<[f64; 2]>,
+    /// How full each cell of a SHAPE_SIDE x SHAPE_SIDE grid over `extent` is (0-1; along
+    /// the ray from near to far, then lateral from right to left): an L's open corner is an
+    /// empty cell, which its moment and extent cannot show.
+    pub shape: [f64; SHAPE_FEATURES],
 }
 
 /// The robot pose the frames are taken from.
@@ -123,9 +130,11 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
             let (mut m, mut ext) = ([0.0; 3], [f64::MAX, f64::MIN, f64::MAX, f64::MIN]);
             let mut seen = 0usize;
             let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+            let mut frame = Vec::with_capacity(pts.len());
             for p in &pts {
                 let d = [p[0] - c[0], p[1] - c[1]];
                 let (a, b) = (d[0] * axis[0] + d[1] * axis[1], -d[0] * axis[1] + d[1] * axis[0]);
+                frame.push([a, b]);
                 m = [m[0] + a * a / n, m[1] + a * b / n, m[2] + b * b / n];
                 ext = [ext[0].min(a), ext[1].max(a), ext[2].min(b), ext[3].max(b)];
                 for k in 0..2 {
@@ -136,11 +145,13 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
             }
             let square = cs * cs / 12.0;
             let h = cs / 2.0;
+            let extent = [ext[0] - h, ext[1] + h, ext[2] - h, ext[3] + h];
             Slot {
                 centroid: c,
                 axis,
                 moment: [m[0] + square, m[1], m[2] + square],
-                extent: [ext[0] - h, ext[1] + h, ext[2] - h, ext[3] + h],
+                shape: shape_of(&frame, extent, cs),
+                extent,
                 cells: members.len(),
                 in_view: seen as f64 / n,
                 bounds: (lo, hi),
@@ -166,6 +177,22 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
     });
     slots.truncate(max);
     slots
+}
+
+/// `Slot::shape` from the cells' view-frame centres: cells in each grid cell times a cell's
+/// area over the grid cell's area. Each grid cell is at least a map cell wide, so a thin
+/// cluster's one row of cells reads as full.
+fn shape_of(frame: &[[f64; 2]], extent: [f64; 4], cs: f64) -> [f64; SHAPE_FEATURES] {
+    let n = SHAPE_SIDE as f64;
+    let (wa, wb) = ((extent[1] - extent[0]) / n, (extent[3] - extent[2]) / n);
+    let mut count = [0usize; SHAPE_FEATURES];
+    for &[a, b] in frame {
+        let i = (((a - extent[0]) / wa).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
+        let j = (((b - extent[2]) / wb).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
+        count[i * SHAPE_SIDE + j] += 1;
+    }
+    let cell_area = wa.max(cs) * wb.max(cs);
+    count.map(|k| (k as f64 * cs * cs / cell_area).min(1.0))
 }
 
 impl Slot {
@@ -260,6 +287,34 @@ mod tests {
         let c = s.members[0];
         assert!(s.near([c[0], c[1] + 0.2], 0.3));
         assert!(!s.near([c[0], c[1] + 0.4], 0.3));
+    }
+
+    #[test]
+    fn an_l_shows_its_open_corner_and_a_rectangle_is_full() {
+        let g = 64;
+        // Straight below the shapes' centre, so their view frame is the grid's.
+        let look = pose(cell_centre(34, g)[0], -4.0, std::f64::consts::FRAC_PI_2);
+        // A 12 x 12 cell L seen from below: its back along the far edge (j 48..51), its wing
+        // along the right edge (i 40..43), so the near-left ninth is empty.
+        let mut l: Vec<(usize, usize)> = (28..40).flat_map(|i| (48..52).map(move |j| (i, j))).collect();
+        l.extend((36..40).flat_map(|i| (40..48).map(move |j| (i, j))));
+        let mut s = extract(&map(g, &l), g, &look, 8);
+        assert_eq!(s.len(), 1);
+        s = extract(&map(g, &l), g, &pose(s[0].centroid[0], -4.0, std::f64::consts::FRAC_PI_2), 8);
+        // Grid cell (along i, lateral j): near is i = 0, right (-lateral) is j = 0.
+        let at = |i: usize, j: usize| s[0].shape[i * SHAPE_SIDE + j];
+        assert!(at(0, 2) < 0.05, "near-left should be empty: {:?}", s[0].shape);
+        assert!(at(2, 0) > 0.9 && at(2, 2) > 0.9 && at(0, 0) > 0.9, "{:?}", s[0].shape);
+        let rect: Vec<(usize, usize)> = (28..40).flat_map(|i| (40..52).map(move |j| (i, j))).collect();
+        let r = extract(&map(g, &rect), g, &look, 8);
+        assert!(r[0].shape.iter().all(|&v| v > 0.9), "{:?}", r[0].shape);
+        // A one-cell-thick wall across the ray still reads as full where it is.
+        let bar: Vec<(usize, usize)> = (20..44).map(|i| (i, 40)).collect();
+        let b = extract(&map(g, &bar), g, &look, 8);
+        let b = extract(&map(g, &bar), g, &pose(b[0].centroid[0], -4.0, std::f64::consts::FRAC_PI_2), 8);
+        let middle = &b[0].shape[SHAPE_SIDE..2 * SHAPE_SIDE];
+        assert!(middle.iter().all(|&v| v > 0.9), "{:?}", b[0].shape);
+        assert_eq!(b[0].shape.iter().filter(|&&v| v > 0.0).count(), SHAPE_SIDE, "{:?}", b[0].shape);
     }
 
     #[test]

@@ -64,6 +64,7 @@ fn arch() -> Architecture {
         fusion: 32,
         max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
         head: Default::default(),
+        slot_shape: false,
     }
 }
 
