@@ -44,3 +44,49 @@ fn calibration_counts_the_components_the_configured_min_weight_serves() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_slot_shape_model_says_so_in_its_sidecar_and_serves() {
+    let dir = std::env::temp_dir().join(format!("gmipc-train-shape-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = dir.join("data");
+    let o = gmipc(&["datagen", "--scenario", "sofa", "--trials", "2", "--out", data.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let model = dir.join("m.safetensors");
+    let train = |extra: &[&str]| {
+        let mut args = vec!["train", "--data", data.to_str().unwrap(), "--components", "4", "--epochs", "1"];
+        args.extend(["--out", model.to_str().unwrap()]);
+        args.extend(extra);
+        gmipc(&args)
+    };
+    // The attention head has no clusters to read a shape from: refused before any training.
+    let o = train(&["--head", "attention", "--slot-shape"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--slot-shape"));
+    assert!(!model.exists());
+    let o = train(&["--slot-shape"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let side: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("m.json")).unwrap()).unwrap();
+    assert_eq!(side["architecture"]["slot_shape"], serde_json::Value::Bool(true), "{side}");
+    // The file loads with the wider input and drives a closed-loop trial.
+    let out = dir.join("eval");
+    let o = gmipc(&[
+        "eval",
+        "validity",
+        "--model",
+        model.to_str().unwrap(),
+        "--scenario",
+        "sofa",
+        "--trials",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("validity.json")).unwrap()).unwrap();
+    assert!(v["inclusion_all"].as_f64().is_some_and(|x| (0.0..=1.0).contains(&x)), "{v}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
