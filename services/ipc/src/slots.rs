@@ -130,11 +130,8 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
             let (mut m, mut ext) = ([0.0; 3], [f64::MAX, f64::MIN, f64::MAX, f64::MIN]);
             let mut seen = 0usize;
             let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-            let mut frame = Vec::with_capacity(pts.len());
             for p in &pts {
-                let d = [p[0] - c[0], p[1] - c[1]];
-                let (a, b) = (d[0] * axis[0] + d[1] * axis[1], -d[0] * axis[1] + d[1] * axis[0]);
-                frame.push([a, b]);
+                let [a, b] = in_frame(*p, c, axis);
                 m = [m[0] + a * a / n, m[1] + a * b / n, m[2] + b * b / n];
                 ext = [ext[0].min(a), ext[1].max(a), ext[2].min(b), ext[3].max(b)];
                 for k in 0..2 {
@@ -150,7 +147,7 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
                 centroid: c,
                 axis,
                 moment: [m[0] + square, m[1], m[2] + square],
-                shape: shape_of(&frame, extent, cs),
+                shape: shape_of(&pts, c, axis, extent, cs),
                 extent,
                 cells: members.len(),
                 in_view: seen as f64 / n,
@@ -179,14 +176,27 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
     slots
 }
 
-/// `Slot::shape` from the cells' view-frame centres: cells in each grid cell times a cell's
-/// area over the grid cell's area. Each grid cell is at least a map cell wide, so a thin
-/// cluster's one row of cells reads as full.
-fn shape_of(frame: &[[f64; 2]], extent: [f64; 4], cs: f64) -> [f64; SHAPE_FEATURES] {
+/// World point `p` in the view frame at centroid `c` with first axis `axis` (along, lateral).
+fn in_frame(p: [f64; 2], c: [f64; 2], axis: [f64; 2]) -> [f64; 2] {
+    let d = [p[0] - c[0], p[1] - c[1]];
+    [d[0] * axis[0] + d[1] * axis[1], -d[0] * axis[1] + d[1] * axis[0]]
+}
+
+/// `Slot::shape` from the cells' centres: cells in each grid cell times a cell's area over the
+/// grid cell's area. Each grid cell is at least a map cell wide, so a thin cluster's one row of
+/// cells reads as full.
+fn shape_of(
+    pts: &[[f64; 2]],
+    c: [f64; 2],
+    axis: [f64; 2],
+    extent: [f64; 4],
+    cs: f64,
+) -> [f64; SHAPE_FEATURES] {
     let n = SHAPE_SIDE as f64;
     let (wa, wb) = ((extent[1] - extent[0]) / n, (extent[3] - extent[2]) / n);
     let mut count = [0usize; SHAPE_FEATURES];
-    for &[a, b] in frame {
+    for &p in pts {
+        let [a, b] = in_frame(p, c, axis);
         let i = (((a - extent[0]) / wa).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
         let j = (((b - extent[2]) / wb).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
         count[i * SHAPE_SIDE + j] += 1;
