@@ -97,6 +97,12 @@ pub struct TrainArgs {
     /// Saved in the model's architecture; older files read as without it.
     #[arg(long)]
     slot_shape: bool,
+    /// Slot head: each slot also reads the mean height of its cells in each ninth of its
+    /// extent (the map's cells carry the tallest return's height), so the network can tell an
+    /// L-sofa's back from its seat and a box round bare floor from furniture. Needs data whose
+    /// maps carry heights (this version's datagen); saved in the model's architecture.
+    #[arg(long)]
+    slot_heights: bool,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -274,6 +280,9 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
     if args.slot_shape && head != Head::Slots {
         return Err(Failure::input("--slot-shape needs --head slots (the attention head has no clusters)"));
     }
+    if args.slot_heights && head != Head::Slots {
+        return Err(Failure::input("--slot-heights needs --head slots (the attention head has no clusters)"));
+    }
     for (flag, v) in [
         ("--alpha", args.alpha),
         ("--beta", args.beta),
@@ -414,6 +423,16 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             ));
         }
     }
+    if args.slot_heights {
+        if let Some((name, _)) =
+            [("train", &train_split), ("val", &val_split)].into_iter().find(|(_, s)| !s.has_heights())
+        {
+            return Err(Failure::input(format!(
+                "--slot-heights: the {name} data has no heights (recorded before heights, or one of \
+                 the --data directories lacks them); regenerate it with this version's gmipc datagen"
+            )));
+        }
+    }
     let opts = TrainOptions {
         components: args.components,
         epochs: args.epochs,
@@ -437,6 +456,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         max_trace: args.max_trace,
         head,
         slot_shape: args.slot_shape,
+        slot_heights: args.slot_heights,
     };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

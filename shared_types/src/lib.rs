@@ -8,6 +8,7 @@ pub mod bench;
 pub mod config;
 pub mod files;
 pub mod geometry;
+pub mod heights;
 pub mod layout;
 pub mod limits;
 pub mod messages;

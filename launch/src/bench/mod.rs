@@ -486,6 +486,7 @@ fn train_bench(mut args: TrainBenchArgs) -> Result<(), Failure> {
         max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
         head: Default::default(),
         slot_shape: false,
+        slot_heights: false,
     };
     let split = synthetic_split(64, 128);
     let plain = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;

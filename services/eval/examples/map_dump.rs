@@ -17,12 +17,12 @@ fn main() {
             return;
         }
         let free = sim.truth().free_cells();
-        let occupied = s.cells.iter().filter(|&&c| c == 1).count();
-        let spurious = s.cells.iter().zip(free).filter(|&(&c, &f)| c == 1 && f == 1).count();
+        let occupied = s.cells.iter().filter(|&&c| c != 0).count();
+        let spurious = s.cells.iter().zip(free).filter(|&(&c, &f)| c != 0 && f == 1).count();
         let on = s
             .truth_points
             .iter()
-            .filter(|p| s.map.grid.cell_of(p.x, p.y).is_some_and(|i| s.cells[i] == 1))
+            .filter(|p| s.map.grid.cell_of(p.x, p.y).is_some_and(|i| s.cells[i] != 0))
             .count();
         emit(format_args!("{t},{},{occupied},{spurious},{},{on}", s.seq, s.truth_points.len()));
     });

@@ -33,7 +33,7 @@ fn near_occupied(g: &GridSpec, cells: &[u8], p: &Point2) -> bool {
             && j >= 0
             && i < g.cells_x as i64
             && j < g.cells_y as i64
-            && cells[(j * g.cells_x as i64 + i) as usize] == 1
+            && cells[(j * g.cells_x as i64 + i) as usize] != 0
     })
 }
 
@@ -79,7 +79,7 @@ fn main() {
             }
             let step95p = quantile(&mut perceived, 0.95);
             let r = s.map.robot;
-            let cells = s.cells.iter().filter(|&&c| c == 1).count();
+            let cells = s.cells.iter().filter(|&&c| c != 0).count();
             for (i, c) in comps.iter().enumerate() {
                 let (major, minor, det) = axes(c);
                 let (dx, dy) = ((c.mean[0] - r.position[0]) as f64, (c.mean[1] - r.position[1]) as f64);

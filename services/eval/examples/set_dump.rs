@@ -31,7 +31,7 @@ fn main() {
             return;
         }
         let g = &s.map.grid;
-        for (i, _) in s.cells.iter().enumerate().filter(|&(_, &c)| c == 1) {
+        for (i, _) in s.cells.iter().enumerate().filter(|&(_, &c)| c != 0) {
             let (cx, cy) = ((i % g.cells_x as usize) as f32 + 0.5, (i / g.cells_x as usize) as f32 + 0.5);
             let (x, y) = (g.origin[0] + cx * g.cell_size, g.origin[1] + cy * g.cell_size);
             emit(format_args!("M,{t},{},{x},{y}", s.seq));

@@ -78,7 +78,7 @@ pub fn step_plot(
 ) -> Canvas {
     let mut c = arena_with_footprints(scene, false);
     let cs = grid.cell_size as f64;
-    for (k, _) in cells.iter().enumerate().filter(|(_, v)| **v == 1) {
+    for (k, _) in cells.iter().enumerate().filter(|(_, v)| **v != 0) {
         let (i, j) = (k % grid.cells_x as usize, k / grid.cells_x as usize);
         let p =
             [grid.origin[0] as f64 + (i as f64 + 0.5) * cs, grid.origin[1] as f64 + (j as f64 + 0.5) * cs];
@@ -112,7 +112,7 @@ pub fn trajectory_plot(
     let mut c = arena_with_footprints(scene, false);
     if let Some(g) = grid {
         let cs = g.cell_size as f64;
-        for (k, _) in seen.iter().enumerate().filter(|(_, s)| **s == 1) {
+        for (k, _) in seen.iter().enumerate().filter(|(_, s)| **s != 0) {
             let (i, j) = (k % g.cells_x as usize, k / g.cells_x as usize);
             let p = [g.origin[0] as f64 + (i as f64 + 0.5) * cs, g.origin[1] as f64 + (j as f64 + 0.5) * cs];
             c.dot(p, 1.6, BLUE);

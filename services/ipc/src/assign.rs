@@ -196,6 +196,7 @@ mod tests {
             neighbour: 5.0,
             members: vec![c],
             shape: [1.0; crate::slots::SHAPE_FEATURES],
+            heights: [0.0; crate::slots::SHAPE_FEATURES],
         }
     }
 

@@ -11,6 +11,10 @@
 //!   truth_points  F32 [P, 2]      ground-truth footprint samples V_t, all steps back to back
 //!   truth_obstacle U8 [P]         the scene obstacle each sample lies on (255: unknown; files
 //!                                 written before it existed read back as all unknown)
+//!   heights       U8  [M]         the byte of each occupied cell (shared_types::heights: 1 + the
+//!                                 tallest return in cm), step by step in cell order
+//!   height_offsets I64 [N + 1]    step n's are heights[height_offsets[n]..height_offsets[n+1]]
+//!                                 (files written before heights have neither and read as 1)
 //!   free          U8  [T, H, W/8] Omega_neg of each trial's scene (1 = certainly free), packed alike
 //!   trial_seeds   I64 [T]         scene seed of each trial
 
@@ -34,6 +38,10 @@ pub struct Split {
     pub truth_points: Vec<[f32; 2]>,
     /// Obstacle index of each truth point (`UNKNOWN_OBSTACLE` where not recorded).
     pub truth_obstacle: Vec<u8>,
+    /// The height codes of each step's occupied cells in cell order, and where each step's
+    /// begin (`height_offsets` empty: a file without heights, every occupied cell reads 1).
+    pub heights: Vec<u8>,
+    pub height_offsets: Vec<i64>,
     /// Bit-packed free cells, one map per trial.
     pub free: Vec<u8>,
     pub trial_seeds: Vec<i64>,
@@ -88,7 +96,7 @@ pub fn state_vector(r: &shared_types::RobotState) -> [f32; 7] {
 
 impl Split {
     pub fn new(height: usize, width: usize) -> Self {
-        Self { height, width, truth_offsets: vec![0], ..Default::default() }
+        Self { height, width, truth_offsets: vec![0], height_offsets: vec![0], ..Default::default() }
     }
 
     pub fn steps(&self) -> usize {
@@ -107,9 +115,21 @@ impl Split {
         self.cells() / 8
     }
 
-    /// The map of step `n`, unpacked into `out` (cells() bytes).
+    /// Whether the maps carry heights (files from before session 18 do not).
+    pub fn has_heights(&self) -> bool {
+        !self.height_offsets.is_empty()
+    }
+
+    /// The map of step `n` as the occupancy service sent it, unpacked into `out` (cells()
+    /// bytes): 0 free, else the cell's height code (1 without heights).
     pub fn map(&self, n: usize, out: &mut [u8]) {
-        unpack(&self.maps[n * self.packed()..(n + 1) * self.packed()], out)
+        unpack(&self.maps[n * self.packed()..(n + 1) * self.packed()], out);
+        if self.has_heights() {
+            let codes = &self.heights[self.height_offsets[n] as usize..self.height_offsets[n + 1] as usize];
+            for (c, &h) in out.iter_mut().filter(|c| **c != 0).zip(codes) {
+                *c = h;
+            }
+        }
     }
 
     pub fn truth(&self, n: usize) -> &[[f32; 2]] {
@@ -153,6 +173,10 @@ impl Split {
         truth: impl IntoIterator<Item = ([f32; 2], u8)>,
     ) {
         pack(map, &mut self.maps);
+        if self.has_heights() {
+            self.heights.extend(map.iter().filter(|&&c| c != 0));
+            self.height_offsets.push(self.heights.len() as i64);
+        }
         self.states.push(state);
         self.step_trial.push(trial);
         for (p, o) in truth {
@@ -166,6 +190,15 @@ impl Split {
     pub fn append(&mut self, other: Split) {
         assert_eq!((self.height, self.width), (other.height, other.width), "splits of different grids");
         let (trials, points) = (self.trials() as i64, self.truth_points.len() as i64);
+        if self.has_heights() && other.has_heights() {
+            let base = self.heights.len() as i64;
+            self.height_offsets.extend(other.height_offsets.iter().skip(1).map(|o| o + base));
+            self.heights.extend(other.heights);
+        } else {
+            // One split without heights: the whole reads as occupancy only.
+            self.heights.clear();
+            self.height_offsets.clear();
+        }
         self.maps.extend(other.maps);
         self.states.extend(other.states);
         self.step_trial.extend(other.step_trial.iter().map(|t| t + trials));
@@ -179,7 +212,7 @@ impl Split {
     /// The split as safetensors bytes.
     pub fn to_safetensors(&self) -> Vec<u8> {
         let (n, t, h, w) = (self.steps(), self.trials(), self.height, self.width);
-        let parts: Vec<(&str, &str, Vec<usize>, &[u8])> = vec![
+        let mut parts: Vec<(&str, &str, Vec<usize>, &[u8])> = vec![
             ("free", "U8", vec![t, h, w / 8], &self.free),
             ("maps", "U8", vec![n, h, w / 8], &self.maps),
             ("states", "F32", vec![n, 7], bytemuck::cast_slice(&self.states)),
@@ -194,6 +227,10 @@ impl Split {
             ),
             ("truth_obstacle", "U8", vec![self.truth_obstacle.len()], &self.truth_obstacle),
         ];
+        if self.has_heights() {
+            parts.push(("heights", "U8", vec![self.heights.len()], &self.heights));
+            parts.push(("height_offsets", "I64", vec![n + 1], bytemuck::cast_slice(&self.height_offsets)));
+        }
         let mut header = serde_json::Map::new();
         let mut offset = 0usize;
         for (name, dtype, shape, bytes) in &parts {
@@ -278,6 +315,13 @@ impl Split {
                 points.len()
             ));
         }
+        let (heights, height_offsets) = match header.contains_key("height_offsets") {
+            true => (
+                get("heights", "U8", 1)?.1.to_vec(),
+                bytemuck::pod_collect_to_vec(get("height_offsets", "I64", 1)?.1),
+            ),
+            false => (Vec::new(), Vec::new()),
+        };
         let split = Split {
             height: ms[1],
             width: ms[2] * 8,
@@ -287,6 +331,8 @@ impl Split {
             truth_offsets: bytemuck::pod_collect_to_vec(offsets),
             truth_points: points,
             truth_obstacle,
+            heights,
+            height_offsets,
             free: free.to_vec(),
             trial_seeds: bytemuck::pod_collect_to_vec(seeds),
         };
@@ -306,6 +352,26 @@ impl Split {
             || split.truth_offsets.last().copied() != Some(split.truth_points.len() as i64)
         {
             return Err("truth_offsets are not a partition of truth_points".into());
+        }
+        if split.has_heights() {
+            let partition = split.height_offsets.len() == n + 1
+                && split.height_offsets.first() == Some(&0)
+                && split.height_offsets.windows(2).all(|w| w[1] >= w[0])
+                && split.height_offsets.last().copied() == Some(split.heights.len() as i64);
+            if !partition {
+                return Err("height_offsets are not a partition of heights over the steps".into());
+            }
+            let occupied = |k: usize| {
+                split.maps[k * split.packed()..(k + 1) * split.packed()]
+                    .iter()
+                    .map(|b| b.count_ones() as i64)
+                    .sum::<i64>()
+            };
+            if let Some(k) =
+                (0..n).find(|&k| split.height_offsets[k + 1] - split.height_offsets[k] != occupied(k))
+            {
+                return Err(format!("step {k}: heights do not match its map's occupied cells"));
+            }
         }
         Ok(split)
     }
@@ -329,7 +395,7 @@ mod tests {
         let t = s.push_trial(7, &FREE);
         let mut map = [0u8; 16];
         map[3] = 1;
-        map[9] = 1;
+        map[9] = 47;
         s.push_step(t, &map, [1.0, 2.0, 0.1, 0.2, 4.0, 4.0, 0.5], [[0.5, 0.5], [0.6, 0.6]]);
         s.push_step(t, &[1; 16], [1.1, 2.0, 0.1, 0.2, 4.0, 4.0, 0.5], []);
         s.push_labelled_step(
@@ -355,8 +421,8 @@ mod tests {
         assert_eq!(out, FREE);
         back.map(0, &mut out);
         assert_eq!(
-            out.iter().enumerate().filter(|(_, c)| **c == 1).map(|(i, _)| i).collect::<Vec<_>>(),
-            [3, 9]
+            out.iter().enumerate().filter(|(_, c)| **c != 0).map(|(i, c)| (i, *c)).collect::<Vec<_>>(),
+            [(3, 1), (9, 47)]
         );
     }
 
@@ -391,5 +457,32 @@ mod tests {
         let old = Split::from_safetensors(&bytes).unwrap();
         assert_eq!(old.truth_obstacle, vec![UNKNOWN_OBSTACLE; s.truth_points.len()]);
         assert_eq!(old.truth_points, s.truth_points);
+    }
+
+    #[test]
+    fn files_without_heights_read_as_occupancy_and_bad_heights_are_errors() {
+        let s = sample();
+        let bytes = s.to_safetensors();
+        // As a file written before heights: the tensors renamed (same length).
+        let mut old = bytes.clone();
+        let at = old.windows(14).position(|w| w == b"height_offsets").unwrap();
+        old[at..at + 14].copy_from_slice(b"former_unused_");
+        let back = Split::from_safetensors(&old).unwrap();
+        assert!(!back.has_heights());
+        let mut out = [0u8; 16];
+        back.map(0, &mut out);
+        assert_eq!((out[3], out[9]), (1, 1));
+        // Appending one without heights to one with drops them for the whole.
+        let mut both = sample();
+        both.append(back);
+        assert!(!both.has_heights());
+        both.map(0, &mut out);
+        assert_eq!(out[9], 1);
+        // Heights that do not match the map's occupied cells are refused.
+        let mut bad = sample();
+        bad.heights.push(3);
+        *bad.height_offsets.last_mut().unwrap() += 1;
+        let err = Split::from_safetensors(&bad.to_safetensors()).unwrap_err();
+        assert!(err.contains("heights do not match"), "{err}");
     }
 }

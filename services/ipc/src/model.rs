@@ -65,6 +65,11 @@ pub struct Architecture {
     /// open. Files without it were trained without.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub slot_shape: bool,
+    /// Slot head only: each slot also reads the mean height of its cells in each ninth of its
+    /// extent (crate::slots::Slot::heights), from maps whose cells carry height codes. Files
+    /// without it were trained without.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub slot_heights: bool,
 }
 
 /// How a network places its components.
@@ -108,7 +113,7 @@ impl GmIpc {
         }
     }
 
-    /// The mixture of one map of 0/1 `cells` (G x G, row-major) and its state features. The
+    /// The mixture of one map of `cells` (G x G, row-major; 0 free, else a height code) and its state features. The
     /// slot head reads the cells directly; the attention head gets them as a map tensor.
     pub fn infer(
         &self,
@@ -120,7 +125,7 @@ impl GmIpc {
         match self {
             GmIpc::Slots(n) => n.infer(cells, g, state, device),
             GmIpc::Attention(n) => {
-                let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();
+                let map: Vec<f32> = cells.iter().map(|&c| f32::from(u8::from(c != 0))).collect();
                 let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), device);
                 let states =
                     Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), device);
@@ -129,10 +134,12 @@ impl GmIpc {
         }
     }
 
-    /// maps [B, 1, G, G] (0/1), states [B, STATE_FEATURES] -> the mixture.
+    /// maps [B, 1, G, G] (0 free, else the cell's byte: a height code, or 1), states
+    /// [B, STATE_FEATURES] -> the mixture.
     pub fn forward(&self, maps: Tensor<4>, states: Tensor<2>) -> MixtureTensors {
         match self {
-            GmIpc::Attention(n) => n.forward(maps, states),
+            // The attention head was trained on 0/1 maps and reads occupancy only.
+            GmIpc::Attention(n) => n.forward(maps.greater_elem(0.5).float(), states),
             GmIpc::Slots(n) => n.forward(maps, states).0,
         }
     }

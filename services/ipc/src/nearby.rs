@@ -108,7 +108,7 @@ impl Guard {
         let cs = self.cell;
         let tau = self.tau;
         let held = |c: [f64; 2], by: &[Gaussian]| by.iter().any(|s| mahalanobis2(s, c) <= tau);
-        for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
+        for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c != 0) {
             if held(cell_centre(idx, g), served) {
                 self.held_at[idx] = seq;
             }
@@ -264,7 +264,7 @@ mod tests {
             assert!(mahalanobis2(e, pose.position) > tau, "{e:?}");
         }
         let h = 0.05;
-        for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
+        for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c != 0) {
             let c = cell_centre(idx, g);
             let corner = [c[0] + h, c[1] + h];
             assert!(big[1..].iter().any(|e| mahalanobis2(e, corner) <= tau * (1.0 + 1e-9)), "{corner:?}");

@@ -42,7 +42,7 @@ impl Learned {
 
     fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
         // Nothing perceived: no obstacle to bound (the network was trained on steps with one).
-        if cells.len() != self.grid * self.grid || !cells.contains(&1) {
+        if cells.len() != self.grid * self.grid || !cells.iter().any(|&c| c != 0) {
             return Vec::new();
         }
         let s = state_features(&crate::dataset::state_vector(&header.robot));
@@ -193,7 +193,7 @@ impl Provider {
             (ProviderKind::Em, _) => {
                 let g = &header.grid;
                 let cs = g.cell_size as f64;
-                for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c == 1) {
+                for (idx, _) in cells.iter().enumerate().filter(|(_, c)| **c != 0) {
                     let (i, j) = (idx % g.cells_x as usize, idx / g.cells_x as usize);
                     self.points.push([
                         g.origin[0] as f64 + (i as f64 + 0.5) * cs,

@@ -44,6 +44,8 @@ pub struct SlotNet {
     slots: usize,
     /// Whether each slot also reads its cluster's shape (Architecture::slot_shape).
     shape: bool,
+    /// Whether each slot also reads its cells' heights (Architecture::slot_heights).
+    heights: bool,
 }
 
 /// The slots of one batch as constant tensors, and the clusters they came from.
@@ -70,7 +72,7 @@ pub fn pose_of(f: &[f32]) -> Pose {
 impl SlotNet {
     pub fn new(arch: &Architecture, device: &Device) -> Self {
         let h = arch.fusion;
-        let inputs = Self::slot_inputs(arch.slot_shape) + STATE_FEATURES;
+        let inputs = Self::slot_inputs(arch.slot_shape, arch.slot_heights) + STATE_FEATURES;
         Self {
             input: LinearConfig::new(inputs, h).init(device),
             hidden: LinearConfig::new(2 * h, h).init(device),
@@ -79,12 +81,13 @@ impl SlotNet {
             relu: Relu::new(),
             slots: arch.components.div_ceil(PER_SLOT),
             shape: arch.slot_shape,
+            heights: arch.slot_heights,
         }
     }
 
     /// Features each slot contributes before the robot state.
-    fn slot_inputs(shape: bool) -> usize {
-        SLOT_FEATURES + if shape { SHAPE_FEATURES } else { 0 }
+    fn slot_inputs(shape: bool, heights: bool) -> usize {
+        SLOT_FEATURES + SHAPE_FEATURES * (usize::from(shape) + usize::from(heights))
     }
 
     pub fn components(&self) -> usize {
@@ -100,7 +103,7 @@ impl SlotNet {
             states.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
         let map_of = |n: usize, out: &mut [u8]| {
             for (d, &v) in out.iter_mut().zip(cells.get(n * g * g..(n + 1) * g * g).unwrap_or(&[])) {
-                *d = u8::from(v > 0.5);
+                *d = if v > 0.5 { v.round().min(255.0) as u8 } else { 0 };
             }
         };
         self.inputs_with(b, g, &maps.device(), map_of, &st)
@@ -132,7 +135,7 @@ impl SlotNet {
     ) -> SlotInputs {
         let device = device.clone();
         let (s, k) = (self.slots, self.components());
-        let own = Self::slot_inputs(self.shape);
+        let own = Self::slot_inputs(self.shape, self.heights);
         let width = own + STATE_FEATURES;
         let mut feats = vec![0f32; b * s * width];
         let mut mask = vec![0f32; b * s];
@@ -155,9 +158,13 @@ impl SlotNet {
             for (j, slot) in found.iter().enumerate() {
                 let f = &mut feats[(n * s + j) * width..][..width];
                 f[..SLOT_FEATURES].copy_from_slice(&slot.features(&pose, found.len()));
-                if self.shape {
-                    for (d, &v) in f[SLOT_FEATURES..own].iter_mut().zip(&slot.shape) {
-                        *d = v as f32;
+                let mut at = SLOT_FEATURES;
+                for (on, grid) in [(self.shape, &slot.shape), (self.heights, &slot.heights)] {
+                    if on {
+                        for (d, &v) in f[at..at + SHAPE_FEATURES].iter_mut().zip(grid) {
+                            *d = v as f32;
+                        }
+                        at += SHAPE_FEATURES;
                     }
                 }
                 f[own..].copy_from_slice(state);
@@ -241,6 +248,7 @@ mod tests {
             max_trace: 1.0,
             head: Head::Slots,
             slot_shape: false,
+            slot_heights: false,
         }
     }
 
@@ -297,6 +305,7 @@ mod tests {
         for model in [
             GmIpc::new(&arch(), &device),
             GmIpc::new(&Architecture { slot_shape: true, ..arch() }, &device),
+            GmIpc::new(&Architecture { slot_shape: true, slot_heights: true, ..arch() }, &device),
             GmIpc::new(&Architecture { head: Head::Attention, ..arch() }, &device),
         ] {
             let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();

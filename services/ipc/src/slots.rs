@@ -18,6 +18,7 @@ pub const SHAPE_FEATURES: usize = SHAPE_SIDE * SHAPE_SIDE;
 const HALF_FOV: f64 = std::f64::consts::FRAC_PI_4;
 const RANGE: f64 = 6.0;
 use shared_types::ARENA_HALF;
+use shared_types::heights::code_height;
 
 /// One perceived cluster in the world frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +44,10 @@ pub struct Slot {
     /// the ray from near to far, then lateral from right to left): an L's open corner is an
     /// empty cell, which its moment and extent cannot show.
     pub shape: [f64; SHAPE_FEATURES],
+    /// Mean height (m) of the cells in each cell of the same grid (0 where none, and where the
+    /// map carries no heights): an L's backs stand along its outer edges, its seats face the
+    /// inner corner, and a box cut round nothing holds only floor.
+    pub heights: [f64; SHAPE_FEATURES],
 }
 
 /// The robot pose the frames are taken from.
@@ -123,6 +128,8 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
         .map(|members| {
             let n = members.len() as f64;
             let pts: Vec<[f64; 2]> = members.iter().map(|&c| centre(c)).collect();
+            let tall: Vec<f64> =
+                members.iter().map(|&c| code_height(cells[c]).map_or(0.0, f64::from)).collect();
             let c = pts.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
             let ray = [c[0] - pose.position[0], c[1] - pose.position[1]];
             let len = (ray[0] * ray[0] + ray[1] * ray[1]).sqrt();
@@ -148,6 +155,7 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
                 axis,
                 moment: [m[0] + square, m[1], m[2] + square],
                 shape: shape_of(&pts, c, axis, extent, cs),
+                heights: heights_of(&pts, &tall, c, axis, extent),
                 extent,
                 cells: members.len(),
                 in_view: seen as f64 / n,
@@ -192,17 +200,46 @@ fn shape_of(
     extent: [f64; 4],
     cs: f64,
 ) -> [f64; SHAPE_FEATURES] {
-    let n = SHAPE_SIDE as f64;
-    let (wa, wb) = ((extent[1] - extent[0]) / n, (extent[3] - extent[2]) / n);
+    let (wa, wb) = grid_widths(extent);
     let mut count = [0usize; SHAPE_FEATURES];
     for &p in pts {
-        let [a, b] = in_frame(p, c, axis);
-        let i = (((a - extent[0]) / wa).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
-        let j = (((b - extent[2]) / wb).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
-        count[i * SHAPE_SIDE + j] += 1;
+        count[grid_cell(p, c, axis, extent)] += 1;
     }
     let cell_area = wa.max(cs) * wb.max(cs);
     count.map(|k| (k as f64 * cs * cs / cell_area).min(1.0))
+}
+
+/// `Slot::heights`: the mean of `tall` (one height per point of `pts`) in each grid cell.
+fn heights_of(
+    pts: &[[f64; 2]],
+    tall: &[f64],
+    c: [f64; 2],
+    axis: [f64; 2],
+    extent: [f64; 4],
+) -> [f64; SHAPE_FEATURES] {
+    let (mut sum, mut count) = ([0.0; SHAPE_FEATURES], [0usize; SHAPE_FEATURES]);
+    for (&p, &h) in pts.iter().zip(tall) {
+        let k = grid_cell(p, c, axis, extent);
+        sum[k] += h;
+        count[k] += 1;
+    }
+    std::array::from_fn(|k| if count[k] > 0 { sum[k] / count[k] as f64 } else { 0.0 })
+}
+
+/// Width of a shape-grid cell along and across the ray (m).
+fn grid_widths(extent: [f64; 4]) -> (f64, f64) {
+    let n = SHAPE_SIDE as f64;
+    ((extent[1] - extent[0]) / n, (extent[3] - extent[2]) / n)
+}
+
+/// The shape-grid cell (along the ray from near to far, then lateral from right to left) of
+/// world point `p`.
+fn grid_cell(p: [f64; 2], c: [f64; 2], axis: [f64; 2], extent: [f64; 4]) -> usize {
+    let (wa, wb) = grid_widths(extent);
+    let [a, b] = in_frame(p, c, axis);
+    let i = (((a - extent[0]) / wa).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
+    let j = (((b - extent[2]) / wb).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
+    i * SHAPE_SIDE + j
 }
 
 impl Slot {
@@ -325,6 +362,29 @@ mod tests {
         let middle = &b[0].shape[SHAPE_SIDE..2 * SHAPE_SIDE];
         assert!(middle.iter().all(|&v| v > 0.9), "{:?}", b[0].shape);
         assert_eq!(b[0].shape.iter().filter(|&&v| v > 0.0).count(), SHAPE_SIDE, "{:?}", b[0].shape);
+    }
+
+    #[test]
+    fn heights_show_where_the_back_stands_and_maps_without_heights_read_zero() {
+        let g = 64;
+        let look = pose(cell_centre(34, g)[0], -4.0, std::f64::consts::FRAC_PI_2);
+        // A 12 x 12 cell block seen from below: the far third is a back (0.85 m), the rest a
+        // seat (0.40 m).
+        let block: Vec<(usize, usize)> = (28..40).flat_map(|i| (40..52).map(move |j| (i, j))).collect();
+        let mut m = map(g, &block);
+        for &(i, j) in &block {
+            m[j * g + i] = shared_types::heights::height_code(if j >= 48 { 0.85 } else { 0.40 });
+        }
+        let s = extract(&m, g, &look, 8);
+        let s = extract(&m, g, &pose(s[0].centroid[0], -4.0, std::f64::consts::FRAC_PI_2), 8);
+        let at = |i: usize, j: usize| s[0].heights[i * SHAPE_SIDE + j];
+        for j in 0..SHAPE_SIDE {
+            assert!((at(0, j) - 0.40).abs() < 0.01 && (at(2, j) - 0.85).abs() < 0.01, "{:?}", s[0].heights);
+        }
+        // The same cells as plain occupancy (1): no height anywhere; the shape is unchanged.
+        let plain = extract(&map(g, &block), g, &look, 8);
+        assert!(plain[0].heights.iter().all(|&h| h == 0.0), "{:?}", plain[0].heights);
+        assert_eq!(extract(&m, g, &look, 8)[0].shape, plain[0].shape);
     }
 
     #[test]

@@ -222,10 +222,11 @@ pub fn batch_with(
         };
         split.map(n, &mut map);
         let out = &mut maps[j * cells..(j + 1) * cells];
-        for (c, _) in map.iter().enumerate().filter(|(_, v)| **v == 1) {
+        // The cell's byte (its height code) as is: the attention head reads only > 0.5.
+        for (c, &v) in map.iter().enumerate().filter(|(_, v)| **v != 0) {
             let centre = [-HALF + ((c % g) as f32 + 0.5) * cs, -HALF + ((c / g) as f32 + 0.5) * cs];
             if let Some(d) = cell_index(tf.point(centre), g) {
-                out[d] = 1.0;
+                out[d] = f32::from(v);
             }
         }
         let st = &split.states[n];

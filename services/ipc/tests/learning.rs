@@ -65,6 +65,7 @@ fn arch() -> Architecture {
         max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
         head: Default::default(),
         slot_shape: false,
+        slot_heights: false,
     }
 }
 

@@ -5,6 +5,7 @@ use gpu_kernels::Compute;
 use gpu_kernels::raster::{occupancy_from_counts, rasterize_cpu};
 use rand::SeedableRng;
 use shared_types::config::{Config, MapSource, PerceptionConfig};
+use shared_types::heights::height_code;
 use shared_types::{CloudHeader, GridSpec, OccupancyHeader, Point, Stamp, Validate};
 
 use crate::boxfit::{DetectedBox, drop_unsupported, fit_box};
@@ -51,6 +52,9 @@ pub struct Perception {
     members: Vec<[f32; 3]>,
     scratch: Vec<[f32; 2]>,
     yhat: Vec<[f32; 2]>,
+    /// Height of each y-hat point, and this frame's tallest return per cell.
+    yhat_z: Vec<f32>,
+    tallest: Vec<f32>,
     counts: Vec<u32>,
     /// Surfaces maps: this frame's floor returns per cell, and the cells seen free.
     floor_xy: Vec<[f32; 2]>,
@@ -67,6 +71,8 @@ struct MapMemory {
     last_seq: u64,
     last: Vec<u64>,
     prev: Vec<u64>,
+    /// The tallest height code each cell showed in this trial (0: none since it was cleared).
+    code: Vec<u8>,
     any: u64,
     confirmed: u64,
 }
@@ -81,6 +87,7 @@ impl MapMemory {
             last_seq: 0,
             last: vec![NEVER; cells],
             prev: vec![NEVER; cells],
+            code: vec![0; cells],
             any: any as u64,
             confirmed: confirmed as u64,
         }
@@ -97,25 +104,32 @@ impl MapMemory {
         if self.trial != Some(trial) || seq < self.last_seq {
             self.last.fill(NEVER);
             self.prev.fill(NEVER);
+            self.code.fill(0);
         }
         if let Some(free) = seen_free.filter(|f| f.len() == cells.len()) {
-            for ((f, last), prev) in free.iter().zip(&mut self.last).zip(&mut self.prev) {
+            for (((f, last), prev), code) in
+                free.iter().zip(&mut self.last).zip(&mut self.prev).zip(&mut self.code)
+            {
                 if *f != 0 {
-                    (*last, *prev) = (NEVER, NEVER);
+                    (*last, *prev, *code) = (NEVER, NEVER, 0);
                 }
             }
         }
         self.trial = Some(trial);
         self.last_seq = seq;
         let within = |stamp: u64, window: u64| stamp != NEVER && seq - stamp < window;
-        for ((c, last), prev) in cells.iter_mut().zip(&mut self.last).zip(&mut self.prev) {
+        for (((c, last), prev), code) in
+            cells.iter_mut().zip(&mut self.last).zip(&mut self.prev).zip(&mut self.code)
+        {
             if *c != 0 {
                 if *last != seq {
                     *prev = *last;
                     *last = seq;
                 }
+                *code = (*code).max(*c);
+                *c = *code;
             } else if within(*last, self.any) || within(*prev, self.confirmed) {
-                *c = 1;
+                *c = (*code).max(1);
             }
         }
     }
@@ -135,6 +149,8 @@ impl Perception {
             members: Vec::new(),
             scratch: Vec::new(),
             yhat: Vec::new(),
+            yhat_z: Vec::new(),
+            tallest: vec![f32::NEG_INFINITY; grid.len()],
             counts: vec![0; grid.len()],
             floor_xy: Vec::new(),
             floor_counts: Vec::new(),
@@ -180,6 +196,7 @@ impl Perception {
         let mut r = FrameReport { input_points: points.len(), ..Default::default() };
         cells.fill(0);
         self.yhat.clear();
+        self.yhat_z.clear();
         if cells.len() != self.grid.len() {
             r.notes.push(format!("map has {} cells, the grid {}: left empty", cells.len(), self.grid.len()));
             return r;
@@ -247,6 +264,7 @@ impl Perception {
         for p in self.obstacle_pts.iter().chain(floor_in_map) {
             if tests.iter().any(|b| b.contains(*p)) {
                 self.yhat.push([p[0], p[1]]);
+                self.yhat_z.push(p[2]);
             }
         }
         r.yhat_points = self.yhat.len();
@@ -259,6 +277,7 @@ impl Perception {
             rasterize_cpu(&self.grid, &self.yhat, &mut self.counts);
         }
         occupancy_from_counts(&self.counts, 1, cells);
+        self.mark_heights(cells);
         clock.lap(&mut r.phase_ns[5]);
         let seen_free = if surfaces {
             self.floor_xy.clear();
@@ -274,9 +293,28 @@ impl Perception {
             None
         };
         self.memory.merge(header.trace.trial, header.trace.seq, cells, seen_free);
-        r.occupied_cells = cells.iter().filter(|&&c| c == 1).count();
+        r.occupied_cells = cells.iter().filter(|&&c| c != 0).count();
         clock.lap(&mut r.phase_ns[6]);
         r
+    }
+}
+
+impl Perception {
+    /// Writes into each occupied cell of `cells` the height code of its tallest y-hat return
+    /// (shared_types::heights); CPU work, a few thousand points a frame.
+    fn mark_heights(&mut self, cells: &mut [u8]) {
+        self.tallest.resize(cells.len(), f32::NEG_INFINITY);
+        self.tallest.fill(f32::NEG_INFINITY);
+        for (p, &z) in self.yhat.iter().zip(&self.yhat_z) {
+            if let Some(c) = self.grid.cell_of(p[0], p[1]) {
+                self.tallest[c] = self.tallest[c].max(z);
+            }
+        }
+        for (c, &z) in cells.iter_mut().zip(&self.tallest) {
+            if *c != 0 {
+                *c = height_code(z);
+            }
+        }
     }
 }
 
@@ -357,5 +395,19 @@ mod tests {
         assert_eq!(merged(&mut m, 1, 4, [0; 3]), [0; 3]);
         // Another trial sees nothing of this one.
         assert_eq!(merged(&mut m, 2, 5, [0; 3]), [0; 3]);
+    }
+
+    #[test]
+    fn a_remembered_cell_keeps_the_tallest_height_of_its_trial() {
+        let mut m = MapMemory::new(3, 0, 3);
+        assert_eq!(merged(&mut m, 1, 0, [40, 0, 90]), [40, 0, 90]);
+        // Seen lower (its top out of view): the taller sighting stands; out of view: kept.
+        assert_eq!(merged(&mut m, 1, 1, [20, 5, 0]), [40, 5, 90]);
+        assert_eq!(merged(&mut m, 1, 2, [0; 3]), [40, 5, 90]);
+        // A cell seen again after it left the window starts from its trial's tallest too.
+        assert_eq!(merged(&mut m, 1, 5, [0; 3]), [0; 3]);
+        assert_eq!(merged(&mut m, 1, 6, [30, 0, 0]), [40, 0, 0]);
+        // Another trial forgets the heights.
+        assert_eq!(merged(&mut m, 2, 7, [30, 0, 0]), [30, 0, 0]);
     }
 }

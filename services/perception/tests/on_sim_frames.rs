@@ -282,13 +282,15 @@ fn a_surfaces_map_holds_the_obstacles_faces_and_not_the_floor_in_their_boxes() {
         let (mut a, mut b) = (vec![0u8; n], vec![0u8; n]);
         cpu_perception(&config).step(&f.header, &f.points, &mut a);
         cpu_perception(&surfaces(config.clone())).step(&f.header, &f.points, &mut b);
-        boxes_cells += a.iter().filter(|&&c| c == 1).count();
+        boxes_cells += a.iter().filter(|&&c| c != 0).count();
         for (i, (&x, &y)) in a.iter().zip(&b).enumerate() {
             if y == 0 {
                 continue;
             }
             surface_cells += 1;
-            assert_eq!(x, 1, "a surfaces cell the boxes map lacks");
+            assert_ne!(x, 0, "a surfaces cell the boxes map lacks");
+            // Both maps took the same cell's tallest return above the floor.
+            assert_eq!(x, y, "heights of one cell differ between the maps");
             // A returned surface lies on an obstacle: the cell centre is within its half
             // diagonal plus the depth noise of a far return (up to about 0.15 m) of a footprint.
             let c = [
@@ -314,7 +316,7 @@ fn floor_seen_where_an_obstacle_was_clears_it_from_a_surfaces_map_only() {
         let mut p = cpu_perception(&cfg);
         let mut first = vec![0u8; g.len()];
         p.step(&f.header, &f.points, &mut first);
-        let occupied: Vec<usize> = (0..g.len()).filter(|&i| first[i] == 1).collect();
+        let occupied: Vec<usize> = (0..g.len()).filter(|&i| first[i] != 0).collect();
         assert!(!occupied.is_empty());
         // The next frame sees bare floor at the centre of every cell the first one marked: a
         // camera at the origin looking along +x, so world (x, y, 0) is camera (-y, 0.4, x).
@@ -332,11 +334,37 @@ fn floor_seen_where_an_obstacle_was_clears_it_from_a_surfaces_map_only() {
         let mut second = vec![0u8; g.len()];
         let report = p.step(&header, &floor, &mut second);
         assert!(report.boxes.is_empty(), "bare floor has no obstacle");
-        let left = occupied.iter().filter(|&&i| second[i] == 1).count();
+        let left = occupied.iter().filter(|&&i| second[i] != 0).count();
         if kept {
             assert_eq!(left, occupied.len(), "the boxes map remembers the last frames");
         } else {
             assert_eq!(left, 0, "floor seen free clears the surfaces map");
         }
     }
+}
+
+#[test]
+fn each_cell_carries_the_height_of_the_furniture_it_shows() {
+    let mut config = surfaces(Config::default());
+    config.perception.errors = false;
+    let g = config.grid.spec();
+    let (mut tall, mut seat) = (0usize, 0usize);
+    for f in frames(&config, 0..3) {
+        let mut cells = vec![0u8; g.len()];
+        cpu_perception(&config).step(&f.header, &f.points, &mut cells);
+        for (i, &c) in cells.iter().enumerate().filter(|(_, c)| **c != 0) {
+            let h = shared_types::heights::code_height(c).unwrap() as f64;
+            let p = [
+                g.origin[0] as f64 + ((i % g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+                g.origin[1] as f64 + ((i / g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+            ];
+            let o = f.scene.obstacles.iter().min_by(|a, b| a.distance(p).total_cmp(&b.distance(p))).unwrap();
+            let top = o.boxes.iter().map(|b| b.center[2] + b.half[2]).fold(0.0, f64::max);
+            assert!(h <= top + 0.05, "cell at {p:?} reads {h} m, its obstacle's top is {top} m");
+            tall += usize::from(h > 0.7);
+            seat += usize::from((0.3..0.55).contains(&h));
+        }
+    }
+    // Backs (0.75-1.0 m) and seats (0.38-0.50 m) both show.
+    assert!(tall > 20 && seat > 20, "{tall} tall cells, {seat} seat-high cells");
 }
