@@ -78,11 +78,11 @@ pub fn step_plot(
 ) -> Canvas {
     let mut c = arena_with_footprints(scene, false);
     let cs = grid.cell_size as f64;
-    for (k, _) in cells.iter().enumerate().filter(|(_, v)| **v != 0) {
+    for (k, &v) in cells.iter().enumerate().filter(|(_, v)| **v != 0) {
         let (i, j) = (k % grid.cells_x as usize, k / grid.cells_x as usize);
         let p =
             [grid.origin[0] as f64 + (i as f64 + 0.5) * cs, grid.origin[1] as f64 + (j as f64 + 0.5) * cs];
-        c.dot(p, 2.2, BLUE);
+        c.dot(p, 2.2, height_blue(v));
     }
     ellipses(&mut c, mixture, shared_types::chi2_2(rho), 2.0);
     for w in path.windows(2) {
@@ -95,6 +95,14 @@ pub fn step_plot(
     c.line(pos, [pos[0] + 0.6 * h.cos(), pos[1] + 0.6 * h.sin()], BLACK, 2.0);
     c.text(30, 8, title, BLACK, 2);
     c
+}
+
+/// A perceived cell's colour: pale blue for floor only, the full blue at 0.9 m and taller, so
+/// an L's back shows darker than its seat.
+fn height_blue(code: u8) -> Rgb {
+    let t = (shared_types::heights::code_height(code).unwrap_or(0.0) as f64 / 0.9).clamp(0.0, 1.0);
+    let pale = [170.0, 200.0, 250.0];
+    std::array::from_fn(|k| (pale[k] + t * (BLUE[k] as f64 - pale[k])).round() as u8)
 }
 
 /// Like the paper's Fig. 5: true footprints yellow, perceived cells blue, the 95 % ellipses of

@@ -34,12 +34,12 @@ pub struct FrameReport {
     /// Why something was dropped or fell back, one line each.
     pub notes: Vec<String>,
     /// Where the frame's time went (ns): floor split, voxel downsampling, clustering, boxes and
-    /// the error model, y-hat, rasterization, map memory.
-    pub phase_ns: [u64; 7],
+    /// the error model, y-hat, rasterization, heights (CPU), map memory.
+    pub phase_ns: [u64; 8],
 }
 
 /// Names of `FrameReport::phase_ns`, in order.
-pub const PHASES: [&str; 7] = ["split", "voxels", "cluster", "boxes", "yhat", "raster", "memory"];
+pub const PHASES: [&str; 8] = ["split", "voxels", "cluster", "boxes", "yhat", "raster", "heights", "memory"];
 
 pub struct Perception {
     cfg: PerceptionConfig,
@@ -55,6 +55,7 @@ pub struct Perception {
     /// Height of each y-hat point, and this frame's tallest return per cell.
     yhat_z: Vec<f32>,
     tallest: Vec<f32>,
+    touched: Vec<usize>,
     counts: Vec<u32>,
     /// Surfaces maps: this frame's floor returns per cell, and the cells seen free.
     floor_xy: Vec<[f32; 2]>,
@@ -151,6 +152,7 @@ impl Perception {
             yhat: Vec::new(),
             yhat_z: Vec::new(),
             tallest: vec![f32::NEG_INFINITY; grid.len()],
+            touched: Vec::new(),
             counts: vec![0; grid.len()],
             floor_xy: Vec::new(),
             floor_counts: Vec::new(),
@@ -277,8 +279,9 @@ impl Perception {
             rasterize_cpu(&self.grid, &self.yhat, &mut self.counts);
         }
         occupancy_from_counts(&self.counts, 1, cells);
-        self.mark_heights(cells);
         clock.lap(&mut r.phase_ns[5]);
+        self.mark_heights(cells);
+        clock.lap(&mut r.phase_ns[6]);
         let seen_free = if surfaces {
             self.floor_xy.clear();
             self.floor_xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
@@ -294,26 +297,33 @@ impl Perception {
         };
         self.memory.merge(header.trace.trial, header.trace.seq, cells, seen_free);
         r.occupied_cells = cells.iter().filter(|&&c| c != 0).count();
-        clock.lap(&mut r.phase_ns[6]);
+        clock.lap(&mut r.phase_ns[7]);
         r
     }
 }
 
 impl Perception {
     /// Writes into each occupied cell of `cells` the height code of its tallest y-hat return
-    /// (shared_types::heights); CPU work, a few thousand points a frame.
+    /// (shared_types::heights). CPU work over the y-hat points only: `tallest` stays all
+    /// -inf between frames, and only the cells written are reset.
     fn mark_heights(&mut self, cells: &mut [u8]) {
-        self.tallest.resize(cells.len(), f32::NEG_INFINITY);
-        self.tallest.fill(f32::NEG_INFINITY);
+        if self.tallest.len() != cells.len() {
+            self.tallest = vec![f32::NEG_INFINITY; cells.len()];
+        }
+        self.touched.clear();
         for (p, &z) in self.yhat.iter().zip(&self.yhat_z) {
-            if let Some(c) = self.grid.cell_of(p[0], p[1]) {
+            if let Some(c) = self.grid.cell_of(p[0], p[1]).filter(|&c| c < cells.len()) {
+                if self.tallest[c] == f32::NEG_INFINITY {
+                    self.touched.push(c);
+                }
                 self.tallest[c] = self.tallest[c].max(z);
             }
         }
-        for (c, &z) in cells.iter_mut().zip(&self.tallest) {
-            if *c != 0 {
-                *c = height_code(z);
+        for &c in &self.touched {
+            if cells[c] != 0 {
+                cells[c] = height_code(self.tallest[c]);
             }
+            self.tallest[c] = f32::NEG_INFINITY;
         }
     }
 }
