@@ -268,12 +268,8 @@ impl OccupancyHeader {
                 ),
             ));
         }
-        match cells.iter().position(|&c| c > 1) {
-            None => Ok(()),
-            Some(i) => {
-                Err(ValidationError::new(format!("cells[{i}]"), format!("is {}, must be 0 or 1", cells[i])))
-            }
-        }
+        // Every byte is a valid cell: 0 free, any other a height code (crate::heights).
+        Ok(())
     }
 }
 
@@ -482,13 +478,15 @@ mod tests {
     }
 
     #[test]
-    fn occupancy_validation_checks_shape_and_values() {
+    fn occupancy_validation_checks_the_shape_and_takes_every_height_code() {
         let h = OccupancyHeader { grid: GridSpec::square(8, 5.0), ..Default::default() };
         assert!(h.validate_map(&[0u8; 64]).is_ok());
         assert!(h.validate_map(&[0u8; 63]).unwrap_err().reason.contains("8 x 8"));
         let mut cells = [0u8; 64];
-        cells[9] = 7;
-        assert_eq!(h.validate_map(&cells).unwrap_err().field, "cells[9]");
+        (cells[9], cells[10], cells[11]) = (1, 87, 255);
+        assert!(h.validate_map(&cells).is_ok());
+        let bad_robot = OccupancyHeader { robot: RobotState { heading: f32::NAN, ..h.robot }, ..h };
+        assert!(bad_robot.validate_map(&cells).is_err());
     }
 
     #[test]
