@@ -23,6 +23,7 @@ fn model_file(tag: &str) -> PathBuf {
         max_trace: gmipc_ipc::model::DEFAULT_MAX_TRACE,
         head: Default::default(),
         slot_shape: false,
+        slot_heights: false,
     };
     let info = ModelInfo {
         format: persist::FORMAT.into(),
