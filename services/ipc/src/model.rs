@@ -113,8 +113,9 @@ impl GmIpc {
         }
     }
 
-    /// The mixture of one map of `cells` (G x G, row-major; 0 free, else a height code) and its state features. The
-    /// slot head reads the cells directly; the attention head gets them as a map tensor.
+    /// The mixture of one map of `cells` (G x G, row-major; 0 free, else a height code) and
+    /// its state features. The slot head reads the cells directly; the attention head gets
+    /// them as a 0/1 map tensor.
     pub fn infer(
         &self,
         cells: &[u8],

@@ -294,14 +294,16 @@ mod tests {
     }
 
     #[test]
-    fn inference_from_cells_equals_the_batch_path() {
+    fn inference_from_cells_equals_the_batch_path_and_only_height_models_read_heights() {
         let device = Device::flex();
         let g = 64;
         let mut cells = vec![0u8; g * g];
         for (i, j) in (20..30).flat_map(|i| (40..43).map(move |j| (i, j))).chain((44..47).map(|i| (i, 10))) {
-            cells[j * g + i] = 1;
+            // Height codes: a back (0.85 m) along the bar's far row, a seat elsewhere.
+            cells[j * g + i] = shared_types::heights::height_code(if j == 42 { 0.85 } else { 0.42 });
         }
         let state = state_features(&[0.5, -3.0, 0.1, 0.2, 0.0, 4.0, 1.2]);
+        let plain: Vec<u8> = cells.iter().map(|&c| u8::from(c != 0)).collect();
         for model in [
             GmIpc::new(&arch(), &device),
             GmIpc::new(&Architecture { slot_shape: true, ..arch() }, &device),
@@ -317,6 +319,11 @@ mod tests {
             assert_eq!(values(one.means), values(batch.means));
             assert_eq!(values(one.covs), values(batch.covs));
             assert_eq!(values(one.weights), values(batch.weights));
+            // A model that does not read heights gives what it gave on the 0/1 map.
+            let reads_heights = matches!(&model, GmIpc::Slots(n) if n.heights);
+            let flat = model.infer(&plain, g, &state, &device);
+            let same = values(flat.means) == values(model.infer(&cells, g, &state, &device).means);
+            assert_eq!(same, !reads_heights, "heights read: {reads_heights}");
         }
     }
 }
