@@ -103,6 +103,12 @@ pub struct TrainArgs {
     /// maps carry heights (this version's datagen); saved in the model's architecture.
     #[arg(long)]
     slot_heights: bool,
+    /// Slot head: cells holding only floor (the tallest return under 5.5 cm, as the floor
+    /// inside a jittered box) are not clustered, so each slot's centroid, moment and extent
+    /// come from what stands on the floor. Needs data whose maps carry heights; saved in the
+    /// model's architecture.
+    #[arg(long)]
+    slot_above_floor: bool,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -280,8 +286,12 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
     if args.slot_shape && head != Head::Slots {
         return Err(Failure::input("--slot-shape needs --head slots (the attention head has no clusters)"));
     }
-    if args.slot_heights && head != Head::Slots {
-        return Err(Failure::input("--slot-heights needs --head slots (the attention head has no clusters)"));
+    for (on, flag) in [(args.slot_heights, "--slot-heights"), (args.slot_above_floor, "--slot-above-floor")] {
+        if on && head != Head::Slots {
+            return Err(Failure::input(format!(
+                "{flag} needs --head slots (the attention head has no clusters)"
+            )));
+        }
     }
     for (flag, v) in [
         ("--alpha", args.alpha),
@@ -423,12 +433,12 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             ));
         }
     }
-    if args.slot_heights {
+    if args.slot_heights || args.slot_above_floor {
         if let Some((name, _)) =
             [("train", &train_split), ("val", &val_split)].into_iter().find(|(_, s)| !s.has_heights())
         {
             return Err(Failure::input(format!(
-                "--slot-heights: the {name} data has no heights (recorded before heights, or one of \
+                "--slot-heights / --slot-above-floor: the {name} data has no heights (recorded before heights, or one of \
                  the --data directories lacks them); regenerate it with this version's gmipc datagen"
             )));
         }
@@ -457,6 +467,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         head,
         slot_shape: args.slot_shape,
         slot_heights: args.slot_heights,
+        slot_above_floor: args.slot_above_floor,
     };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

@@ -6,6 +6,10 @@
 /// Metres per code step: 0-2.54 m in 1 cm steps.
 pub const HEIGHT_STEP: f32 = 0.01;
 
+/// The largest code of a cell whose tallest return is under 5.5 cm: floor only (as the floor
+/// inside a jittered box), nothing standing on it.
+pub const FLOOR_ONLY: u8 = 6;
+
 /// The byte of an occupied cell whose tallest return is `z` metres above the floor (1 for the
 /// floor itself, a negative or non-finite height, or a stage that does not know heights).
 pub fn height_code(z: f32) -> u8 {

@@ -24,6 +24,7 @@ fn model_file(tag: &str) -> PathBuf {
         head: Default::default(),
         slot_shape: false,
         slot_heights: false,
+        slot_above_floor: false,
     };
     let info = ModelInfo {
         format: persist::FORMAT.into(),

@@ -70,6 +70,12 @@ pub struct Architecture {
     /// without it were trained without.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub slot_heights: bool,
+    /// Slot head only: cells that hold only floor (shared_types::heights::FLOOR_ONLY) are not
+    /// clustered, so a slot's centroid, moment and extent come from what stands on the floor,
+    /// not from the floor inside a jittered box. Needs maps with heights. Files without it
+    /// cluster every occupied cell.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub slot_above_floor: bool,
 }
 
 /// How a network places its components.

@@ -17,6 +17,7 @@ use crate::losses::MixtureTensors;
 use crate::model::{Architecture, RIDGE, STATE_FEATURES};
 use crate::slots::{Pose, SHAPE_FEATURES, SLOT_FEATURES, Slot, extract};
 use shared_types::ARENA_HALF;
+use shared_types::heights::FLOOR_ONLY;
 
 /// Components per slot: an L-shaped cluster needs two.
 pub const PER_SLOT: usize = 2;
@@ -46,6 +47,8 @@ pub struct SlotNet {
     shape: bool,
     /// Whether each slot also reads its cells' heights (Architecture::slot_heights).
     heights: bool,
+    /// Whether floor-only cells are left out of the clusters (Architecture::slot_above_floor).
+    above_floor: bool,
 }
 
 /// The slots of one batch as constant tensors, and the clusters they came from.
@@ -82,6 +85,7 @@ impl SlotNet {
             slots: arch.components.div_ceil(PER_SLOT),
             shape: arch.slot_shape,
             heights: arch.slot_heights,
+            above_floor: arch.slot_above_floor,
         }
     }
 
@@ -150,6 +154,9 @@ impl SlotNet {
                 st.get(n * STATE_FEATURES..(n + 1) * STATE_FEATURES).unwrap_or(&[0.0; STATE_FEATURES]);
             map.fill(0);
             map_of(n, &mut map);
+            if self.above_floor {
+                map.iter_mut().filter(|c| **c <= FLOOR_ONLY).for_each(|c| *c = 0);
+            }
             let pose = pose_of(state);
             let found = extract(&map, g, &pose, s);
             for c in 0..k {
@@ -249,6 +256,7 @@ mod tests {
             head: Head::Slots,
             slot_shape: false,
             slot_heights: false,
+            slot_above_floor: false,
         }
     }
 
@@ -308,6 +316,7 @@ mod tests {
             GmIpc::new(&arch(), &device),
             GmIpc::new(&Architecture { slot_shape: true, ..arch() }, &device),
             GmIpc::new(&Architecture { slot_shape: true, slot_heights: true, ..arch() }, &device),
+            GmIpc::new(&Architecture { slot_above_floor: true, ..arch() }, &device),
             GmIpc::new(&Architecture { head: Head::Attention, ..arch() }, &device),
         ] {
             let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();
@@ -320,10 +329,36 @@ mod tests {
             assert_eq!(values(one.covs), values(batch.covs));
             assert_eq!(values(one.weights), values(batch.weights));
             // A model that does not read heights gives what it gave on the 0/1 map.
-            let reads_heights = matches!(&model, GmIpc::Slots(n) if n.heights);
+            let reads_heights = matches!(&model, GmIpc::Slots(n) if n.heights || n.above_floor);
             let flat = model.infer(&plain, g, &state, &device);
             let same = values(flat.means) == values(model.infer(&cells, g, &state, &device).means);
             assert_eq!(same, !reads_heights, "heights read: {reads_heights}");
         }
+    }
+
+    #[test]
+    fn an_above_floor_model_ignores_floor_only_cells() {
+        let device = Device::flex();
+        let g = 64;
+        let mut cells = vec![0u8; g * g];
+        for (i, j) in (20..30).flat_map(|i| (40..43).map(move |j| (i, j))) {
+            cells[j * g + i] = shared_types::heights::height_code(0.6);
+        }
+        // The same map with a halo of floor-only cells round it and a box of bare floor apart.
+        let mut halo = cells.clone();
+        for (i, j) in (18..32).flat_map(|i| (38..45).map(move |j| (i, j))).chain((50..54).map(|i| (i, 10))) {
+            if halo[j * g + i] == 0 {
+                halo[j * g + i] = 1 + (i % 5) as u8;
+            }
+        }
+        let state = state_features(&[0.5, -3.0, 0.1, 0.2, 0.0, 4.0, 1.2]);
+        let model = GmIpc::new(&Architecture { slot_above_floor: true, ..arch() }, &device);
+        let (a, b) = (model.infer(&cells, g, &state, &device), model.infer(&halo, g, &state, &device));
+        assert_eq!(values(a.means), values(b.means));
+        assert_eq!(values(a.weights), values(b.weights));
+        // Without the flag the halo and the bare box are clusters like any other.
+        let plain = GmIpc::new(&arch(), &device);
+        let (a, b) = (plain.infer(&cells, g, &state, &device), plain.infer(&halo, g, &state, &device));
+        assert_ne!(values(a.means), values(b.means));
     }
 }

@@ -66,6 +66,7 @@ fn arch() -> Architecture {
         head: Default::default(),
         slot_shape: false,
         slot_heights: false,
+        slot_above_floor: false,
     }
 }
 
