@@ -283,10 +283,11 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
             args.components
         )));
     }
-    if args.slot_shape && head != Head::Slots {
-        return Err(Failure::input("--slot-shape needs --head slots (the attention head has no clusters)"));
-    }
-    for (on, flag) in [(args.slot_heights, "--slot-heights"), (args.slot_above_floor, "--slot-above-floor")] {
+    for (on, flag) in [
+        (args.slot_shape, "--slot-shape"),
+        (args.slot_heights, "--slot-heights"),
+        (args.slot_above_floor, "--slot-above-floor"),
+    ] {
         if on && head != Head::Slots {
             return Err(Failure::input(format!(
                 "{flag} needs --head slots (the attention head has no clusters)"

@@ -128,8 +128,6 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
         .map(|members| {
             let n = members.len() as f64;
             let pts: Vec<[f64; 2]> = members.iter().map(|&c| centre(c)).collect();
-            let tall: Vec<f64> =
-                members.iter().map(|&c| code_height(cells[c]).map_or(0.0, f64::from)).collect();
             let c = pts.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
             let ray = [c[0] - pose.position[0], c[1] - pose.position[1]];
             let len = (ray[0] * ray[0] + ray[1] * ray[1]).sqrt();
@@ -150,12 +148,13 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
             let square = cs * cs / 12.0;
             let h = cs / 2.0;
             let extent = [ext[0] - h, ext[1] + h, ext[2] - h, ext[3] + h];
+            let (shape, heights) = grids_of(&pts, members.iter().map(|&m| cells[m]), c, axis, extent, cs);
             Slot {
                 centroid: c,
                 axis,
                 moment: [m[0] + square, m[1], m[2] + square],
-                shape: shape_of(&pts, c, axis, extent, cs),
-                heights: heights_of(&pts, &tall, c, axis, extent),
+                shape,
+                heights,
                 extent,
                 cells: members.len(),
                 in_view: seen as f64 / n,
@@ -190,56 +189,34 @@ fn in_frame(p: [f64; 2], c: [f64; 2], axis: [f64; 2]) -> [f64; 2] {
     [d[0] * axis[0] + d[1] * axis[1], -d[0] * axis[1] + d[1] * axis[0]]
 }
 
-/// `Slot::shape` from the cells' centres: cells in each grid cell times a cell's area over the
-/// grid cell's area. Each grid cell is at least a map cell wide, so a thin cluster's one row of
-/// cells reads as full.
-fn shape_of(
+/// `Slot::shape` and `Slot::heights` in one pass over the cells (`pts` their centres, `codes`
+/// their bytes). Shape: cells in each grid cell times a cell's area over the grid cell's area;
+/// each grid cell is at least a map cell wide, so a thin cluster's one row of cells reads as
+/// full. Heights: the mean height of the cells in each grid cell.
+fn grids_of(
     pts: &[[f64; 2]],
+    codes: impl Iterator<Item = u8>,
     c: [f64; 2],
     axis: [f64; 2],
     extent: [f64; 4],
     cs: f64,
-) -> [f64; SHAPE_FEATURES] {
-    let (wa, wb) = grid_widths(extent);
-    let mut count = [0usize; SHAPE_FEATURES];
-    for &p in pts {
-        count[grid_cell(p, c, axis, extent)] += 1;
+) -> ([f64; SHAPE_FEATURES], [f64; SHAPE_FEATURES]) {
+    let n = SHAPE_SIDE as f64;
+    let (wa, wb) = ((extent[1] - extent[0]) / n, (extent[3] - extent[2]) / n);
+    let (mut count, mut sum) = ([0usize; SHAPE_FEATURES], [0.0; SHAPE_FEATURES]);
+    for (&p, code) in pts.iter().zip(codes) {
+        // Along the ray from near to far, then lateral from right to left.
+        let [a, b] = in_frame(p, c, axis);
+        let i = (((a - extent[0]) / wa).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
+        let j = (((b - extent[2]) / wb).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
+        let k = i * SHAPE_SIDE + j;
+        count[k] += 1;
+        sum[k] += code_height(code).map_or(0.0, f64::from);
     }
     let cell_area = wa.max(cs) * wb.max(cs);
-    count.map(|k| (k as f64 * cs * cs / cell_area).min(1.0))
-}
-
-/// `Slot::heights`: the mean of `tall` (one height per point of `pts`) in each grid cell.
-fn heights_of(
-    pts: &[[f64; 2]],
-    tall: &[f64],
-    c: [f64; 2],
-    axis: [f64; 2],
-    extent: [f64; 4],
-) -> [f64; SHAPE_FEATURES] {
-    let (mut sum, mut count) = ([0.0; SHAPE_FEATURES], [0usize; SHAPE_FEATURES]);
-    for (&p, &h) in pts.iter().zip(tall) {
-        let k = grid_cell(p, c, axis, extent);
-        sum[k] += h;
-        count[k] += 1;
-    }
-    std::array::from_fn(|k| if count[k] > 0 { sum[k] / count[k] as f64 } else { 0.0 })
-}
-
-/// Width of a shape-grid cell along and across the ray (m).
-fn grid_widths(extent: [f64; 4]) -> (f64, f64) {
-    let n = SHAPE_SIDE as f64;
-    ((extent[1] - extent[0]) / n, (extent[3] - extent[2]) / n)
-}
-
-/// The shape-grid cell (along the ray from near to far, then lateral from right to left) of
-/// world point `p`.
-fn grid_cell(p: [f64; 2], c: [f64; 2], axis: [f64; 2], extent: [f64; 4]) -> usize {
-    let (wa, wb) = grid_widths(extent);
-    let [a, b] = in_frame(p, c, axis);
-    let i = (((a - extent[0]) / wa).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
-    let j = (((b - extent[2]) / wb).floor().max(0.0) as usize).min(SHAPE_SIDE - 1);
-    i * SHAPE_SIDE + j
+    let shape = count.map(|k| (k as f64 * cs * cs / cell_area).min(1.0));
+    let heights = std::array::from_fn(|k| if count[k] > 0 { sum[k] / count[k] as f64 } else { 0.0 });
+    (shape, heights)
 }
 
 impl Slot {
