@@ -25,6 +25,7 @@ fn model_file(tag: &str) -> PathBuf {
         slot_shape: false,
         slot_heights: false,
         slot_above_floor: false,
+        slot_wings: false,
     };
     let info = ModelInfo {
         format: persist::FORMAT.into(),
