@@ -37,6 +37,11 @@ pub trait IpcRole {
         cells: &[u8],
         truth: Option<(&TruthHeader, &[Point2])>,
     ) -> Mixture;
+    /// Something wrong with the input worth saying once (the stage logs it): taken, so the
+    /// next call returns None.
+    fn warning(&mut self) -> Option<String> {
+        None
+    }
 }
 
 /// Mixture in, velocity command out.

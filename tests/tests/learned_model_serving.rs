@@ -11,12 +11,16 @@ mod common;
 use common::gmipc;
 
 fn model_file(tag: &str) -> PathBuf {
+    model_file_with(tag, |_| {})
+}
+
+fn model_file_with(tag: &str, edit: impl Fn(&mut Architecture)) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gmipc-serve-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("untrained.safetensors");
     let device = burn::prelude::Device::flex();
     device.seed(1);
-    let arch = Architecture {
+    let mut arch = Architecture {
         components: 3,
         grid: 128,
         fusion: 64,
@@ -27,6 +31,7 @@ fn model_file(tag: &str) -> PathBuf {
         slot_above_floor: false,
         slot_wings: false,
     };
+    edit(&mut arch);
     let info = ModelInfo {
         format: persist::FORMAT.into(),
         architecture: arch,
@@ -74,6 +79,48 @@ fn a_model_file_is_served_by_the_ipc_stage() {
     let steps = gmipc_sim::record::read_steps_csv(&csv).unwrap();
     let with_barriers = steps.iter().filter(|s| s.components > 0).count();
     assert!(with_barriers > 0, "the network's components reached the planner");
+}
+
+#[test]
+fn a_model_that_reads_heights_says_once_when_its_maps_carry_none() {
+    use gmipc_ipc::{Provider, ProviderKind};
+    use shared_types::stage::IpcRole;
+    let model = model_file_with("heights", |a| {
+        a.head = gmipc_ipc::model::Head::Slots;
+        a.slot_above_floor = true;
+    });
+    let config = shared_types::config::Config::default();
+    let header = shared_types::OccupancyHeader { grid: config.grid.spec(), ..Default::default() };
+    // A 6 x 6 cell block ahead of the robot, as occupancy only (1) and with height codes.
+    let map = |code: u8| {
+        let mut cells = vec![0u8; 128 * 128];
+        for (i, j) in (60..66).flat_map(|i| (80..86).map(move |j| (i, j))) {
+            cells[j * 128 + i] = code;
+        }
+        cells
+    };
+    let (flat, tall) = (map(1), map(shared_types::heights::height_code(0.6)));
+    let mut warned = Provider::new(ProviderKind::Model(model.clone()), &config).unwrap();
+    let said: Vec<Option<String>> = (0..6)
+        .map(|_| {
+            warned.provide(&header, &flat, None);
+            warned.warning()
+        })
+        .collect();
+    let once: Vec<&String> = said.iter().flatten().collect();
+    assert_eq!(once.len(), 1, "{said:?}");
+    assert!(once[0].contains("heights") && once[0].contains("untrained.safetensors"), "{}", once[0]);
+    let mut fine = Provider::new(ProviderKind::Model(model), &config).unwrap();
+    for _ in 0..6 {
+        fine.provide(&header, &tall, None);
+        assert_eq!(fine.warning(), None);
+    }
+    // A model that reads occupancy only never warns.
+    let mut plain = Provider::new(ProviderKind::Model(model_file("plain")), &config).unwrap();
+    for _ in 0..6 {
+        plain.provide(&header, &flat, None);
+        assert_eq!(plain.warning(), None);
+    }
 }
 
 #[test]

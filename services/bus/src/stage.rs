@@ -196,7 +196,11 @@ pub fn serve_ipc(name: &str, args: &StageArgs, core: &mut impl IpcRole) -> Resul
                     *m = core.provide(map.header(), map.items(), t);
                     m.trace.stamp(Stamp::IpcPublish);
                 })
-                .map_err(err)
+                .map_err(err)?;
+            if let Some(w) = core.warning() {
+                eprintln!("[{name}] warning: {w}");
+            }
+            Ok(())
         },
     )
 }

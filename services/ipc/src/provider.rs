@@ -20,7 +20,14 @@ struct Learned {
     cov_scale: f64,
     /// Components below this weight are not served (ModelInfo::serve_threshold).
     least: f64,
+    /// The model reads the cells' height codes (slot_heights or slot_above_floor).
+    reads_heights: bool,
 }
+
+/// Maps with at least this many occupied cells, all of them code 1, before a model that reads
+/// heights says its input has none (one such map can be a frame of floor only).
+const FLAT_MAPS_TO_WARN: usize = 3;
+const FLAT_MIN_CELLS: usize = 20;
 
 impl Learned {
     fn load(path: &std::path::Path, config: &Config) -> Result<Self, String> {
@@ -37,7 +44,15 @@ impl Learned {
         }
         let min_weight = config.ipc.min_weight;
         let grid = info.architecture.grid;
-        Ok(Self { model, device, grid, cov_scale: info.cov_scale, least: info.serve_threshold(min_weight) })
+        let a = &info.architecture;
+        Ok(Self {
+            model,
+            device,
+            grid,
+            cov_scale: info.cov_scale,
+            least: info.serve_threshold(min_weight),
+            reads_heights: a.slot_heights || a.slot_above_floor,
+        })
     }
 
     fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
@@ -136,6 +151,9 @@ pub struct Provider {
     points: Vec<[f64; 2]>,
     /// A learned model's guard (`ipc.near_guard_m` > 0).
     guard: Option<crate::nearby::Guard>,
+    /// Maps seen without heights by a model that reads them; None once the warning was given.
+    flat_maps: Option<usize>,
+    warning: Option<String>,
 }
 
 impl Provider {
@@ -162,6 +180,8 @@ impl Provider {
             spacing: config.truth.sample_spacing,
             points: Vec::new(),
             guard,
+            flat_maps: Some(0),
+            warning: None,
         })
     }
 
@@ -220,6 +240,21 @@ impl Provider {
             (ProviderKind::Oracle, None) => (Vec::new(), |_| 1.0),
             (ProviderKind::Model(_), _) => {
                 let learned = self.learned.as_ref().expect("loaded in new");
+                if let Some(n) = self.flat_maps.as_mut().filter(|_| learned.reads_heights) {
+                    let occupied = cells.iter().filter(|&&c| c != 0).count();
+                    if occupied >= FLAT_MIN_CELLS && cells.iter().all(|&c| c <= 1) {
+                        *n += 1;
+                    }
+                    if *n >= FLAT_MAPS_TO_WARN {
+                        self.flat_maps = None;
+                        self.warning = Some(format!(
+                            "{} reads the cells' heights, but {FLAT_MAPS_TO_WARN} maps came with every occupied cell \
+                             1 (floor only, or occupancy without heights): its clusters are empty and only the \
+                             guard serves; use a perception stage that writes height codes (README, occupancy map)",
+                            self.kind
+                        ));
+                    }
+                }
                 let mut comps = learned.infer(header, cells);
                 comps.retain(|g| g.weight >= learned.least);
                 if let Some(guard) = &mut self.guard {
@@ -258,6 +293,10 @@ impl shared_types::stage::IpcRole for Provider {
         truth: Option<(&TruthHeader, &[Point2])>,
     ) -> Mixture {
         self.mixture(map, cells, truth)
+    }
+
+    fn warning(&mut self) -> Option<String> {
+        self.warning.take()
     }
 }
 
