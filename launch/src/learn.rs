@@ -109,12 +109,6 @@ pub struct TrainArgs {
     /// model's architecture.
     #[arg(long)]
     slot_above_floor: bool,
-    /// Slot head: each slot's two components start from the two parts of its cluster (a
-    /// two-means split of its cells: an L-sofa's two wings), each with its part's centroid and
-    /// moment, instead of both from the whole cluster; chairs and small clusters stay whole.
-    /// Saved in the model's architecture.
-    #[arg(long)]
-    slot_wings: bool,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -293,7 +287,6 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
         (args.slot_shape, "--slot-shape"),
         (args.slot_heights, "--slot-heights"),
         (args.slot_above_floor, "--slot-above-floor"),
-        (args.slot_wings, "--slot-wings"),
     ] {
         if on && head != Head::Slots {
             return Err(Failure::input(format!(
@@ -476,7 +469,6 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         slot_shape: args.slot_shape,
         slot_heights: args.slot_heights,
         slot_above_floor: args.slot_above_floor,
-        slot_wings: args.slot_wings,
     };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

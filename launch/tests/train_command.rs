@@ -46,7 +46,7 @@ fn calibration_counts_the_components_the_configured_min_weight_serves() {
 }
 
 #[test]
-fn a_slot_shape_heights_and_wings_model_says_so_in_its_sidecar_and_serves() {
+fn a_slot_shape_and_heights_model_says_so_in_its_sidecar_and_serves() {
     let dir = std::env::temp_dir().join(format!("gmipc-train-shape-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -69,18 +69,13 @@ fn a_slot_shape_heights_and_wings_model_says_so_in_its_sidecar_and_serves() {
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--slot-heights"));
     assert!(!model.exists());
-    let o = train(&["--head", "attention", "--slot-wings"]);
-    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--slot-wings"));
-    assert!(!model.exists());
-    let o = train(&["--slot-shape", "--slot-heights", "--slot-above-floor", "--slot-wings"]);
+    let o = train(&["--slot-shape", "--slot-heights", "--slot-above-floor"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let side: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("m.json")).unwrap()).unwrap();
     assert_eq!(side["architecture"]["slot_shape"], serde_json::Value::Bool(true), "{side}");
     assert_eq!(side["architecture"]["slot_heights"], serde_json::Value::Bool(true), "{side}");
     assert_eq!(side["architecture"]["slot_above_floor"], serde_json::Value::Bool(true), "{side}");
-    assert_eq!(side["architecture"]["slot_wings"], serde_json::Value::Bool(true), "{side}");
     // The file loads with the wider input and drives a closed-loop trial.
     let out = dir.join("eval");
     let o = gmipc(&[

@@ -29,7 +29,6 @@ fn model_file_with(tag: &str, edit: impl Fn(&mut Architecture)) -> PathBuf {
         slot_shape: false,
         slot_heights: false,
         slot_above_floor: false,
-        slot_wings: false,
     };
     edit(&mut arch);
     let info = ModelInfo {

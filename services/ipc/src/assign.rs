@@ -28,8 +28,7 @@ pub struct Drawn<'a> {
 /// cover it, and `mask[j * p + i]` is 0 for samples of an obstacle no cluster touches (left out
 /// of the inclusion loss). Unlabelled samples may be covered by any component. With `split`,
 /// a large obstacle's samples are halved (`two_means`) and each half allowed only one
-/// component of each touching slot: the first for the half nearer the slot's centroid, or with
-/// `wings` (and a slot split in two parts) the component whose part is nearer the half.
+/// component of each touching slot: the first for the half nearer the slot's centroid.
 pub fn allowed(
     slots: &[Vec<Slot>],
     drawn: &Drawn,
@@ -37,7 +36,6 @@ pub fn allowed(
     p: usize,
     k: usize,
     split: bool,
-    wings: bool,
 ) -> Vec<f32> {
     let mut allowed = vec![1f32; mask.len() * k];
     for (j, slots) in slots.iter().enumerate() {
@@ -65,18 +63,12 @@ pub fn allowed(
                     let base = s * PER_SLOT;
                     match &halves {
                         Some((half, centres)) => {
-                            let d = |h: usize, c: [f64; 2]| {
+                            let c = slots[s].centroid;
+                            let d = |h: usize| {
                                 (centres[h][0] as f64 - c[0]).powi(2) + (centres[h][1] as f64 - c[1]).powi(2)
                             };
-                            let [p0, p1] = slots[s].parts.map(|p| p.centroid);
-                            let h = half[n] as usize;
-                            let comp = if wings && p0 != p1 {
-                                // Each half to the component that starts on the part nearer it.
-                                usize::from(d(h, p1) < d(h, p0))
-                            } else {
-                                let near = usize::from(d(1, slots[s].centroid) < d(0, slots[s].centroid));
-                                if h == near { 0 } else { 1 }
-                            };
+                            let near = usize::from(d(1) < d(0));
+                            let comp = if half[n] as usize == near { 0 } else { 1 };
                             if base + comp < k {
                                 row[base + comp] = 1.0;
                             }
@@ -205,7 +197,6 @@ mod tests {
             members: vec![c],
             shape: [1.0; crate::slots::SHAPE_FEATURES],
             heights: [0.0; crate::slots::SHAPE_FEATURES],
-            parts: [crate::slots::Part { centroid: c, moment: [0.01; 3], cells: 1 }; 2],
         }
     }
 
@@ -225,7 +216,7 @@ mod tests {
         let (points, labs) = (vec![pts.clone()], vec![labels.clone()]);
         let drawn = Drawn { points: &points, labels: &labs };
         let mut mask = vec![1f32; p];
-        let a = allowed(&slots, &drawn, &mut mask, p, k, true, false);
+        let a = allowed(&slots, &drawn, &mut mask, p, k, true);
         let row = |i: usize| a[i * k..(i + 1) * k].to_vec();
         // The half nearer the cluster gets component 0, the far half component 1, of slot 0.
         assert_eq!(row(0), vec![1.0, 0.0, 0.0, 0.0]);
@@ -235,21 +226,7 @@ mod tests {
         assert_eq!(mask[31], 1.0);
         // Without the split both components of the touching slot may cover every sample.
         let mut mask = vec![1f32; p];
-        let a = allowed(&slots, &drawn, &mut mask, p, k, false, false);
+        let a = allowed(&slots, &drawn, &mut mask, p, k, false);
         assert_eq!(a[29 * k..30 * k].to_vec(), vec![1.0, 1.0, 0.0, 0.0]);
-        // With wings each half goes to the component whose part is nearer it: here part 0
-        // lies on the bar's far end, so the far half is component 0's.
-        let mut wide = slot_at([0.1, 0.0]);
-        wide.parts[0].centroid = [2.5, 0.0];
-        wide.parts[1].centroid = [0.4, 0.0];
-        let slots = vec![vec![wide, slot_at([-3.0, 3.0])]];
-        let mut mask = vec![1f32; p];
-        let a = allowed(&slots, &drawn, &mut mask, p, k, true, true);
-        assert_eq!(a[29 * k..30 * k].to_vec(), vec![1.0, 0.0, 0.0, 0.0]);
-        assert_eq!(a[..k].to_vec(), vec![0.0, 1.0, 0.0, 0.0]);
-        // A slot that is one part twice keeps the rule without wings.
-        let mut mask = vec![1f32; p];
-        let a = allowed(&vec![vec![slot_at([0.1, 0.0])]], &drawn, &mut mask, p, k, true, true);
-        assert_eq!(a[..k].to_vec(), vec![1.0, 0.0, 0.0, 0.0]);
     }
 }

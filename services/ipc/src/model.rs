@@ -76,12 +76,6 @@ pub struct Architecture {
     /// cluster every occupied cell.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub slot_above_floor: bool,
-    /// Slot head only: each slot's two components start from its cluster's two parts
-    /// (crate::slots::Slot::parts, an L's two wings), each with its part's centroid and moment
-    /// instead of the whole cluster's, and the slot reads where the parts lie. Files without it
-    /// start both components from the whole cluster.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub slot_wings: bool,
 }
 
 /// How a network places its components.

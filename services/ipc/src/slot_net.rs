@@ -15,7 +15,7 @@ use burn::tensor::activation::sigmoid;
 
 use crate::losses::MixtureTensors;
 use crate::model::{Architecture, RIDGE, STATE_FEATURES};
-use crate::slots::{Pose, SHAPE_FEATURES, SLOT_FEATURES, Slot, WING_FEATURES, extract};
+use crate::slots::{Pose, SHAPE_FEATURES, SLOT_FEATURES, Slot, extract};
 use shared_types::ARENA_HALF;
 use shared_types::heights::FLOOR_ONLY;
 
@@ -49,8 +49,6 @@ pub struct SlotNet {
     heights: bool,
     /// Whether floor-only cells are left out of the clusters (Architecture::slot_above_floor).
     above_floor: bool,
-    /// Whether each component starts from its part of the cluster (Architecture::slot_wings).
-    wings: bool,
 }
 
 /// The slots of one batch as constant tensors, and the clusters they came from.
@@ -63,8 +61,6 @@ pub struct SlotInputs {
     moment: Tensor<3>,
     /// 1 for each component of an occupied slot: [B, K].
     pub component_mask: Tensor<2>,
-    /// Whether component c of a slot started from the slot's part c (Architecture::slot_wings).
-    pub wings: bool,
 }
 
 /// The pose the state features encode (model::state_features).
@@ -79,7 +75,7 @@ pub fn pose_of(f: &[f32]) -> Pose {
 impl SlotNet {
     pub fn new(arch: &Architecture, device: &Device) -> Self {
         let h = arch.fusion;
-        let inputs = Self::slot_inputs(arch.slot_shape, arch.slot_heights, arch.slot_wings) + STATE_FEATURES;
+        let inputs = Self::slot_inputs(arch.slot_shape, arch.slot_heights) + STATE_FEATURES;
         Self {
             input: LinearConfig::new(inputs, h).init(device),
             hidden: LinearConfig::new(2 * h, h).init(device),
@@ -90,15 +86,12 @@ impl SlotNet {
             shape: arch.slot_shape,
             heights: arch.slot_heights,
             above_floor: arch.slot_above_floor,
-            wings: arch.slot_wings,
         }
     }
 
     /// Features each slot contributes before the robot state.
-    fn slot_inputs(shape: bool, heights: bool, wings: bool) -> usize {
-        SLOT_FEATURES
-            + SHAPE_FEATURES * (usize::from(shape) + usize::from(heights))
-            + WING_FEATURES * usize::from(wings)
+    fn slot_inputs(shape: bool, heights: bool) -> usize {
+        SLOT_FEATURES + SHAPE_FEATURES * (usize::from(shape) + usize::from(heights))
     }
 
     pub fn components(&self) -> usize {
@@ -146,7 +139,7 @@ impl SlotNet {
     ) -> SlotInputs {
         let device = device.clone();
         let (s, k) = (self.slots, self.components());
-        let own = Self::slot_inputs(self.shape, self.heights, self.wings);
+        let own = Self::slot_inputs(self.shape, self.heights);
         let width = own + STATE_FEATURES;
         let mut feats = vec![0f32; b * s * width];
         let mut mask = vec![0f32; b * s];
@@ -181,21 +174,13 @@ impl SlotNet {
                         at += SHAPE_FEATURES;
                     }
                 }
-                if self.wings {
-                    f[at..at + WING_FEATURES].copy_from_slice(&slot.wing_features());
-                }
                 f[own..].copy_from_slice(state);
                 mask[n * s + j] = 1.0;
                 for c in 0..PER_SLOT {
                     let i = n * k + j * PER_SLOT + c;
-                    let (centroid, m) = if self.wings {
-                        (slot.parts[c].centroid, slot.parts[c].moment)
-                    } else {
-                        (slot.centroid, slot.moment)
-                    };
-                    anchor[2 * i..2 * i + 2].copy_from_slice(&centroid.map(|v| v as f32));
+                    anchor[2 * i..2 * i + 2].copy_from_slice(&slot.centroid.map(|v| v as f32));
                     axis[2 * i..2 * i + 2].copy_from_slice(&slot.axis.map(|v| v as f32));
-                    moment[3 * i..3 * i + 3].copy_from_slice(&m.map(|v| v as f32));
+                    moment[3 * i..3 * i + 3].copy_from_slice(&slot.moment.map(|v| v as f32));
                     cmask[i] = 1.0;
                 }
             }
@@ -210,7 +195,6 @@ impl SlotNet {
             axis: t3(axis, [b, k, 2]),
             moment: t3(moment, [b, k, 3]),
             component_mask: Tensor::from_data(TensorData::new(cmask, [b, k]), &device),
-            wings: self.wings,
         }
     }
 
@@ -273,7 +257,6 @@ mod tests {
             slot_shape: false,
             slot_heights: false,
             slot_above_floor: false,
-            slot_wings: false,
         }
     }
 
@@ -319,55 +302,6 @@ mod tests {
     }
 
     #[test]
-    fn a_wings_model_starts_each_component_of_an_l_from_its_own_wing() {
-        let device = Device::flex();
-        let g = 64;
-        // An L ahead of a robot at (0, -4) looking along +y: a back row band and a wing.
-        let mut map = vec![0f32; g * g];
-        for (i, j) in (24..40)
-            .flat_map(|i| (48..52).map(move |j| (i, j)))
-            .chain((36..40).flat_map(|i| (38..48).map(move |j| (i, j))))
-        {
-            map[j * g + i] = 1.0;
-        }
-        let state = state_features(&[0.0, -4.0, 0.0, 0.3, 0.0, 4.0, std::f32::consts::FRAC_PI_2]);
-        let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), &device);
-        let states = Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), &device);
-        for wings in [false, true] {
-            let net = SlotNet::new(&Architecture { slot_wings: wings, ..arch() }, &device);
-            let inp = net.inputs(&maps, &states);
-            let slot = &inp.slots[0][0];
-            let (anchor, moment) = (values(inp.anchor.clone()), values(inp.moment.clone()));
-            let [a, b] = if wings {
-                slot.parts.map(|p| (p.centroid, p.moment))
-            } else {
-                [(slot.centroid, slot.moment); 2]
-            };
-            for (c, (centroid, m)) in [a, b].into_iter().enumerate() {
-                for d in 0..2 {
-                    assert!((anchor[2 * c + d] - centroid[d]).abs() < 1e-5, "wings {wings}, component {c}");
-                }
-                for d in 0..3 {
-                    assert!((moment[3 * c + d] - m[d]).abs() < 1e-5, "wings {wings}, component {c}");
-                }
-            }
-            assert_eq!(
-                inp.features.dims()[2],
-                SLOT_FEATURES + STATE_FEATURES + if wings { WING_FEATURES } else { 0 }
-            );
-            if wings {
-                assert!(
-                    (slot.parts[0].centroid[1] - slot.parts[1].centroid[1]).abs() > 0.3,
-                    "{:?}",
-                    slot.parts
-                );
-            }
-            let (m, _) = net.forward(maps.clone(), states.clone());
-            assert!(values(m.covs).iter().all(|v| v.is_finite()));
-        }
-    }
-
-    #[test]
     fn inference_from_cells_equals_the_batch_path_and_only_height_models_read_heights() {
         let device = Device::flex();
         let g = 64;
@@ -383,7 +317,6 @@ mod tests {
             GmIpc::new(&Architecture { slot_shape: true, ..arch() }, &device),
             GmIpc::new(&Architecture { slot_shape: true, slot_heights: true, ..arch() }, &device),
             GmIpc::new(&Architecture { slot_above_floor: true, ..arch() }, &device),
-            GmIpc::new(&Architecture { slot_wings: true, slot_shape: true, ..arch() }, &device),
             GmIpc::new(&Architecture { head: Head::Attention, ..arch() }, &device),
         ] {
             let map: Vec<f32> = cells.iter().map(|&c| f32::from(c)).collect();

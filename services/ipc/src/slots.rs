@@ -14,18 +14,11 @@ pub const SLOT_FEATURES: usize = 18;
 /// The shape features (`Slot::shape`): a SHAPE_SIDE x SHAPE_SIDE grid over the cluster's extent.
 pub const SHAPE_SIDE: usize = 3;
 pub const SHAPE_FEATURES: usize = SHAPE_SIDE * SHAPE_SIDE;
-/// The wing features (`Slot::wing_features`): both parts' centroids in the view frame and the
-/// first part's share of the cells.
-pub const WING_FEATURES: usize = 5;
-/// Clusters with fewer cells than this are one part twice (a split of a few cells is noise).
-const MIN_WING_CELLS: usize = 8;
 /// Camera half field of view (rad) and range (m), for the in-view feature.
 const HALF_FOV: f64 = std::f64::consts::FRAC_PI_4;
 const RANGE: f64 = 6.0;
 use shared_types::ARENA_HALF;
 use shared_types::heights::code_height;
-
-use crate::assign::two_means;
 
 /// One perceived cluster in the world frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,17 +48,6 @@ pub struct Slot {
     /// map carries no heights): an L's backs stand along its outer edges, its seats face the
     /// inner corner, and a box cut round nothing holds only floor.
     pub heights: [f64; SHAPE_FEATURES],
-    /// The cells split in two parts (`split_in_two`): an L's two wings, each with its centroid (world) and second central moment in this slot's
-    /// view frame (as `moment`). Nearer part first; a small cluster is one part twice.
-    pub parts: [Part; 2],
-}
-
-/// One of a slot's two parts (`Slot::parts`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Part {
-    pub centroid: [f64; 2],
-    pub moment: [f64; 3],
-    pub cells: usize,
 }
 
 /// The robot pose the frames are taken from.
@@ -167,13 +149,10 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
             let h = cs / 2.0;
             let extent = [ext[0] - h, ext[1] + h, ext[2] - h, ext[3] + h];
             let (shape, heights) = grids_of(&pts, members.iter().map(|&m| cells[m]), c, axis, extent, cs);
-            let moment = [m[0] + square, m[1], m[2] + square];
-            let whole = Part { centroid: c, moment, cells: members.len() };
             Slot {
-                parts: split_in_two(&pts, c, axis, square).unwrap_or([whole, whole]),
                 centroid: c,
                 axis,
-                moment,
+                moment: [m[0] + square, m[1], m[2] + square],
                 shape,
                 heights,
                 extent,
@@ -208,32 +187,6 @@ pub fn extract(cells: &[u8], g: usize, pose: &Pose, max: usize) -> Vec<Slot> {
 fn in_frame(p: [f64; 2], c: [f64; 2], axis: [f64; 2]) -> [f64; 2] {
     let d = [p[0] - c[0], p[1] - c[1]];
     [d[0] * axis[0] + d[1] * axis[1], -d[0] * axis[1] + d[1] * axis[0]]
-}
-
-/// Two parts of a cluster (`Slot::parts`) by `assign::two_means` over its cell centres, each
-/// with its moment in the view frame at `c` along `axis`, nearer part first. None for a cluster
-/// of fewer than `MIN_WING_CELLS` cells or too little spread to split (a chair stays whole).
-fn split_in_two(pts: &[[f64; 2]], c: [f64; 2], axis: [f64; 2], square: f64) -> Option<[Part; 2]> {
-    if pts.len() < MIN_WING_CELLS {
-        return None;
-    }
-    let (half, _) = two_means(&pts.iter().map(|p| p.map(|v| v as f32)).collect::<Vec<_>>())?;
-    let mut parts = [0u8, 1].map(|k| {
-        let own: Vec<[f64; 2]> =
-            pts.iter().zip(&half).filter(|(_, h)| **h == k).map(|(p, _)| in_frame(*p, c, axis)).collect();
-        let n = own.len().max(1) as f64;
-        let [ca, cb] = own.iter().fold([0.0; 2], |m, q| [m[0] + q[0] / n, m[1] + q[1] / n]);
-        let m = own.iter().fold([0.0; 3], |m, q| {
-            let (a, b) = (q[0] - ca, q[1] - cb);
-            [m[0] + a * a / n, m[1] + a * b / n, m[2] + b * b / n]
-        });
-        let centroid = [c[0] + ca * axis[0] - cb * axis[1], c[1] + ca * axis[1] + cb * axis[0]];
-        (ca, Part { centroid, moment: [m[0] + square, m[1], m[2] + square], cells: own.len() })
-    });
-    if parts[1].0 < parts[0].0 {
-        parts.swap(0, 1);
-    }
-    Some(parts.map(|(_, p)| p))
 }
 
 /// `Slot::shape` and `Slot::heights` in one pass over the cells (`pts` their centres, `codes`
@@ -298,16 +251,6 @@ impl Slot {
             (clusters as f64 / 4.0) as f32,
             (self.neighbour / ARENA_HALF) as f32,
         ]
-    }
-
-    /// The wing input of this slot: each part's centroid in the view frame (m), nearer part
-    /// first, and the nearer part's share of the cells.
-    pub fn wing_features(&self) -> [f32; WING_FEATURES] {
-        let [p, q] = self.parts;
-        let [a0, b0] = in_frame(p.centroid, self.centroid, self.axis);
-        let [a1, b1] = in_frame(q.centroid, self.centroid, self.axis);
-        let share = p.cells as f64 / (p.cells + q.cells).max(1) as f64;
-        [a0, b0, a1, b1, share].map(|v| v as f32)
     }
 
     /// True when a world point lies within `margin` of a cell centre of the cluster (its
@@ -396,33 +339,6 @@ mod tests {
         let middle = &b[0].shape[SHAPE_SIDE..2 * SHAPE_SIDE];
         assert!(middle.iter().all(|&v| v > 0.9), "{:?}", b[0].shape);
         assert_eq!(b[0].shape.iter().filter(|&&v| v > 0.0).count(), SHAPE_SIDE, "{:?}", b[0].shape);
-    }
-
-    #[test]
-    fn an_l_splits_into_its_wings_nearer_first_and_a_chair_is_one_part_twice() {
-        let g = 64;
-        let look = pose(cell_centre(34, g)[0], -4.0, std::f64::consts::FRAC_PI_2);
-        // The L above: a back across the far edge (1.9 x 0.6 m), a wing towards the robot.
-        let mut l: Vec<(usize, usize)> = (28..40).flat_map(|i| (48..52).map(move |j| (i, j))).collect();
-        l.extend((36..40).flat_map(|i| (40..48).map(move |j| (i, j))));
-        let s = &extract(&map(g, &l), g, &look, 8)[0];
-        let [near, far] = s.parts;
-        assert_eq!(near.cells + far.cells, l.len());
-        // The nearer part is the wing (columns 36..40, below the back), the other the back.
-        let (x0, x1) = (cell_centre(36, g)[0], cell_centre(39, g)[0]);
-        assert!(near.centroid[0] > x0 - 0.2 && near.centroid[0] < x1 + 0.2, "{near:?}");
-        assert!(near.centroid[1] < far.centroid[1] && far.centroid[1] > cell_centre(46 * g, g)[1], "{far:?}");
-        // Each part is tighter than the whole.
-        let trace = |m: [f64; 3]| m[0] + m[2];
-        assert!(trace(near.moment) < 0.6 * trace(s.moment) && trace(far.moment) < 0.6 * trace(s.moment));
-        let f = s.wing_features();
-        assert!(f[0] < f[2] && f[4] > 0.0 && f[4] < 1.0, "{f:?}");
-        // A chair-sized 4 x 4 block (0.6 m) stays whole: both parts are the cluster.
-        let chair: Vec<(usize, usize)> = (30..34).flat_map(|i| (40..44).map(move |j| (i, j))).collect();
-        let c = &extract(&map(g, &chair), g, &look, 8)[0];
-        for p in c.parts {
-            assert_eq!((p.centroid, p.moment, p.cells), (c.centroid, c.moment, c.cells));
-        }
     }
 
     #[test]

@@ -358,7 +358,7 @@ fn assignment(
         b.point_mask.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
     mask.resize(n * p, 0.0);
     let drawn = crate::assign::Drawn { points: &b.drawn, labels: &b.drawn_obstacle };
-    let allowed = crate::assign::allowed(&inputs.slots, &drawn, &mut mask, p, k, split, inputs.wings);
+    let allowed = crate::assign::allowed(&inputs.slots, &drawn, &mut mask, p, k, split);
     (
         Tensor::from_data(TensorData::new(allowed, [n, p, k]), &device),
         Tensor::from_data(TensorData::new(mask, [n, p]), &device),

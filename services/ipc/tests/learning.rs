@@ -67,7 +67,6 @@ fn arch() -> Architecture {
         slot_shape: false,
         slot_heights: false,
         slot_above_floor: false,
-        slot_wings: false,
     }
 }
 
