@@ -50,7 +50,7 @@ fn main() {
     let tau = shared_types::chi2_2(dump.config.ipc.rho);
     dump.header(HEADER);
     dump.run(|t, sim, s, emit| {
-            if s.truth_points.is_empty() || !s.cells.contains(&1) {
+            if s.truth_points.is_empty() || !s.cells.iter().any(|&c| c != 0) {
                 return;
             }
             let comps = s.mixture.active();

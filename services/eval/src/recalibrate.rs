@@ -96,7 +96,7 @@ fn drive(
                     return;
                 }
                 // An empty map is a perception miss: an empty row, counted apart by calibrate.
-                if !s.cells.contains(&1) {
+                if !s.cells.iter().any(|&c| c != 0) {
                     steps.push(Vec::new());
                     return;
                 }

@@ -72,7 +72,7 @@ pub fn needed_scales(
         for (j, &n) in chunk.iter().enumerate() {
             split.map(n, &mut map);
             // The served provider returns no components for an empty map: an empty row.
-            if !map.contains(&1) {
+            if !map.iter().any(|&c| c != 0) {
                 out.push(Vec::new());
                 continue;
             }

@@ -329,3 +329,26 @@ fn a_model_is_served_only_on_the_maps_it_was_trained_on() {
     assert_eq!(persist::load_info(&path).unwrap().maps, MapSettings::default());
     std::fs::remove_dir_all(d).unwrap();
 }
+
+#[test]
+fn calibration_scores_every_step_whose_map_has_cells_whatever_their_heights() {
+    // The same steps with every occupied cell a seat's height code instead of 1: none of them is
+    // "nothing perceived" (sessions 18-19 dropped such steps from the quantile).
+    let plain = split(4, 0.0);
+    let mut tall = Split::new(GRID, GRID);
+    let mut map = vec![0u8; GRID * GRID];
+    for n in 0..plain.steps() {
+        plain.map(n, &mut map);
+        map.iter_mut().filter(|c| **c != 0).for_each(|c| *c = shared_types::heights::height_code(0.45));
+        let t = tall.push_trial(n as u64, &vec![1u8; GRID * GRID]);
+        tall.push_step(t, &map, [0.0, -3.0, 0.0, 0.3, 0.0, 4.0, 1.57], plain.truth(n).to_vec());
+    }
+    assert!(tall.has_heights());
+    let device = Device::flex();
+    let model = GmIpc::new(&slot_arch(), &device);
+    for s in [&plain, &tall] {
+        let need = gmipc_ipc::calibrate::needed_scales(&model, s, 5.99, 0.0, &device);
+        assert_eq!(need.len(), 4);
+        assert!(need.iter().all(|row| !row.is_empty()), "a step with map cells was left unscored");
+    }
+}
