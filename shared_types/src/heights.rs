@@ -10,6 +10,12 @@ pub const HEIGHT_STEP: f32 = 0.01;
 /// inside a jittered box), nothing standing on it.
 pub const FLOOR_ONLY: u8 = 6;
 
+/// Whether a map (one byte per cell) has any occupied cell. Test this, never a code: a cell is
+/// 1 only when it holds floor alone (sessions 18-19 took maps without such a cell as empty).
+pub fn any_occupied(cells: &[u8]) -> bool {
+    cells.iter().any(|&c| c != 0)
+}
+
 /// The byte of an occupied cell whose tallest return is `z` metres above the floor (1 for the
 /// floor itself, a negative or non-finite height, or a stage that does not know heights).
 pub fn height_code(z: f32) -> u8 {

@@ -13,7 +13,7 @@ fn main() {
     let mut dump = dump::Dump::from_args("map_dump");
     dump.header("trial,step,occupied,free_occupied,samples,samples_on_occupied");
     dump.run(|t, sim, s, emit| {
-        if !s.cells.iter().any(|&c| c != 0) {
+        if !shared_types::heights::any_occupied(s.cells) {
             return;
         }
         let free = sim.truth().free_cells();

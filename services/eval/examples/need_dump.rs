@@ -50,7 +50,7 @@ fn main() {
     let tau = shared_types::chi2_2(dump.config.ipc.rho);
     dump.header(HEADER);
     dump.run(|t, sim, s, emit| {
-            if s.truth_points.is_empty() || !s.cells.iter().any(|&c| c != 0) {
+            if s.truth_points.is_empty() || !shared_types::heights::any_occupied(s.cells) {
                 return;
             }
             let comps = s.mixture.active();

@@ -16,7 +16,7 @@ fn main() {
     dump::Dump::from_args("set_dump").run(|t, sim, s, emit| {
         // Components of every step with a map (offline fusion over time needs the steps
         // without V_t too); samples and footprint only where V_t has some.
-        if !s.cells.iter().any(|&c| c != 0) {
+        if !shared_types::heights::any_occupied(s.cells) {
             return;
         }
         let r = s.map.robot.position;

@@ -145,7 +145,7 @@ fn run(spec: &Spec, mut on_trial: impl FnMut(usize, &Trial, Vec<Seen>)) -> Resul
                     footprint,
                     components,
                     obstacles: obstacles.clone(),
-                    perceived: s.cells.iter().any(|&c| c != 0),
+                    perceived: shared_types::heights::any_occupied(s.cells),
                 });
             },
         );

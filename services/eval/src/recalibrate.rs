@@ -96,7 +96,7 @@ fn drive(
                     return;
                 }
                 // An empty map is a perception miss: an empty row, counted apart by calibrate.
-                if !s.cells.iter().any(|&c| c != 0) {
+                if !shared_types::heights::any_occupied(s.cells) {
                     steps.push(Vec::new());
                     return;
                 }

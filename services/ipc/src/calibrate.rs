@@ -72,7 +72,7 @@ pub fn needed_scales(
         for (j, &n) in chunk.iter().enumerate() {
             split.map(n, &mut map);
             // The served provider returns no components for an empty map: an empty row.
-            if !map.iter().any(|&c| c != 0) {
+            if !shared_types::heights::any_occupied(&map) {
                 out.push(Vec::new());
                 continue;
             }

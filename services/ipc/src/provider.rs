@@ -57,7 +57,7 @@ impl Learned {
 
     fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
         // Nothing perceived: no obstacle to bound (the network was trained on steps with one).
-        if cells.len() != self.grid * self.grid || !cells.iter().any(|&c| c != 0) {
+        if cells.len() != self.grid * self.grid || !shared_types::heights::any_occupied(cells) {
             return Vec::new();
         }
         let s = state_features(&crate::dataset::state_vector(&header.robot));
@@ -151,7 +151,8 @@ pub struct Provider {
     points: Vec<[f64; 2]>,
     /// A learned model's guard (`ipc.near_guard_m` > 0).
     guard: Option<crate::nearby::Guard>,
-    /// Maps seen without heights by a model that reads them; None once the warning was given.
+    /// Maps seen without heights by a model that reads them; None once the warning was given or
+    /// a map came with heights.
     flat_maps: Option<usize>,
     warning: Option<String>,
 }
@@ -241,11 +242,18 @@ impl Provider {
             (ProviderKind::Model(_), _) => {
                 let learned = self.learned.as_ref().expect("loaded in new");
                 if let Some(n) = self.flat_maps.as_mut().filter(|_| learned.reads_heights) {
-                    let occupied = cells.iter().filter(|&&c| c != 0).count();
-                    if occupied >= FLAT_MIN_CELLS && cells.iter().all(|&c| c <= 1) {
+                    // One pass; the first map with a height code disarms the check for good.
+                    let (mut occupied, mut coded) = (0usize, false);
+                    for &c in cells {
+                        occupied += usize::from(c != 0);
+                        coded |= c > 1;
+                    }
+                    if coded {
+                        self.flat_maps = None;
+                    } else if occupied >= FLAT_MIN_CELLS {
                         *n += 1;
                     }
-                    if *n >= FLAT_MAPS_TO_WARN {
+                    if self.flat_maps.is_some_and(|n| n >= FLAT_MAPS_TO_WARN) {
                         self.flat_maps = None;
                         self.warning = Some(format!(
                             "{} reads the cells' heights, but {FLAT_MAPS_TO_WARN} maps came with every occupied cell \
