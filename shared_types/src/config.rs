@@ -347,6 +347,12 @@ pub struct PlannerConfig {
     /// the goal itself, so it does not stall in front of concave obstacle sets; 0 turns the
     /// guide off (pure goal tracking, as printed in the paper).
     pub guide_lookahead: f64,
+    /// The guide's A* charges this fraction of a step's length on or next to the previous
+    /// step's path, so the route only switches side for one more than (1 - this) shorter: the
+    /// robot turns its camera with its motion, the sets change with the view, and without
+    /// hysteresis the shortest route can flip every step and the robot dither in place. 1 turns
+    /// it off.
+    pub guide_kept_route_cost: f64,
     /// Ellipses of the last this many steps stay barriers (in the world frame) after they left
     /// the camera's view, unless a current ellipse covers their centre; 0 = memoryless, as in
     /// the paper.
@@ -379,6 +385,7 @@ impl Default for PlannerConfig {
             rho_max: 1.0,
             distance_epsilon: 0.1,
             guide_lookahead: 1.2,
+            guide_kept_route_cost: 0.8,
             memory_steps: 15,
             max_barriers: 12,
             clearance_m: 0.02,
@@ -617,6 +624,7 @@ impl PlannerConfig {
         }
         in_range("planner.distance_epsilon", self.distance_epsilon, 1e-6, 10.0)?;
         in_range("planner.guide_lookahead", self.guide_lookahead, 0.0, 20.0)?;
+        in_range("planner.guide_kept_route_cost", self.guide_kept_route_cost, 0.1, 1.0)?;
         in_range_u("planner.memory_steps", self.memory_steps as u64, 0, 1000)?;
         in_range_u("planner.max_barriers", self.max_barriers as u64, 1, 64)?;
         in_range("planner.clearance_m", self.clearance_m, 0.0, 1.0)?;

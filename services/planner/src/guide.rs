@@ -22,6 +22,13 @@ pub(crate) struct Guide {
     heap: BinaryHeap<Open>,
     seen: Vec<bool>,
     queue: Vec<u32>,
+    /// Cells on or next to the previous step's path, and the fraction of a step's length a
+    /// step onto them costs (`planner.guide_kept_route_cost`). Without it the robot could
+    /// dither in place: heading follows the command, the view the heading, the sets the view,
+    /// and the shortest route flipped side every step (multi-sofa seeds 9,000,010 with GM-IPC
+    /// and 9,000,033 with the oracle sat 400 steps in such a two-step cycle).
+    kept: Vec<bool>,
+    kept_cost: f64,
 }
 
 #[derive(PartialEq)]
@@ -45,8 +52,8 @@ impl PartialOrd for Open {
 }
 
 impl Guide {
-    /// A grid of `cells` x `cells` over the arena.
-    pub fn new(cells: usize) -> Self {
+    /// A grid of `cells` x `cells` over the arena; `kept_cost` in (0, 1] (1: no hysteresis).
+    pub fn new(cells: usize, kept_cost: f64) -> Self {
         let n = cells * cells;
         Self {
             cells,
@@ -57,6 +64,8 @@ impl Guide {
             heap: BinaryHeap::new(),
             seen: vec![false; n],
             queue: Vec::new(),
+            kept: vec![false; n],
+            kept_cost,
         }
     }
 
@@ -74,6 +83,7 @@ impl Guide {
     /// itself when it is nearer, there is nothing in the way, or no free path exists.
     pub fn carrot(&mut self, x0: [f64; 2], goal: [f64; 2], ellipses: &[Ellipse], lookahead: f64) -> [f64; 2] {
         if ellipses.is_empty() {
+            self.kept.fill(false);
             return goal;
         }
         self.blocked.fill(false);
@@ -99,9 +109,14 @@ impl Guide {
         self.blocked[start] = false;
         self.blocked[end] = false;
         if self.enclosed(end, start) {
+            self.kept.fill(false);
             return goal;
         }
-        let Some(path) = self.search(start, end) else { return goal };
+        let Some(path) = self.search(start, end) else {
+            self.kept.fill(false);
+            return goal;
+        };
+        self.keep_route(&path);
         let mut prev = x0;
         let mut left = lookahead;
         for &c in path.iter().rev().skip(1) {
@@ -150,15 +165,31 @@ impl Guide {
         true
     }
 
+    /// Marks `path` and its 8 neighbours as the kept route of the next search.
+    fn keep_route(&mut self, path: &[u32]) {
+        self.kept.fill(false);
+        let n = self.cells as i64;
+        for &c in path {
+            let (i, j) = ((c as usize % self.cells) as i64, (c as usize / self.cells) as i64);
+            for (a, b) in (-1..=1).flat_map(|di| (-1..=1).map(move |dj| (i + di, j + dj))) {
+                if a >= 0 && b >= 0 && a < n && b < n {
+                    self.kept[(b * n + a) as usize] = true;
+                }
+            }
+        }
+    }
+
     /// Cells from `end` back to `start`.
     fn search(&mut self, start: usize, end: usize) -> Option<Vec<u32>> {
         self.cost.fill(f64::INFINITY);
         self.parent.fill(u32::MAX);
         self.heap.clear();
         let target = self.centre(end);
+        // Scaled by the kept route's discount, the distance still never overestimates.
+        let kept = self.kept_cost;
         let h = |g: &Guide, c: usize| {
             let p = g.centre(c);
-            (p[0] - target[0]).hypot(p[1] - target[1])
+            kept * (p[0] - target[0]).hypot(p[1] - target[1])
         };
         self.cost[start] = 0.0;
         self.heap.push(Open { f: h(self, start), cell: start as u32 });
@@ -194,8 +225,8 @@ impl Guide {
                 {
                     continue;
                 }
-                let g = self.cost[c]
-                    + if di != 0 && dj != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * self.size;
+                let step = if di != 0 && dj != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * self.size;
+                let g = self.cost[c] + if self.kept[d] { self.kept_cost * step } else { step };
                 if g < self.cost[d] {
                     self.cost[d] = g;
                     self.parent[d] = cell;
@@ -216,7 +247,7 @@ mod tests {
         let wall: Vec<Ellipse> = (-3..=3)
             .map(|i| Ellipse { center: [i as f64 * 0.5, 0.0], a: 0.4, b: 0.3, theta: 0.0, weight: 1.0 })
             .collect();
-        let mut g = Guide::new(100);
+        let mut g = Guide::new(100, 0.8);
         let c = g.carrot([0.0, -1.0], [0.0, 2.0], &wall, 1.2);
         // Straight ahead is blocked: the carrot leads sideways towards an end of the wall.
         assert!(c[0].abs() > 0.5, "{c:?}");
@@ -224,9 +255,36 @@ mod tests {
         assert_eq!(g.carrot([0.0, -1.0], [0.0, 2.0], &[], 1.2), [0.0, 2.0]);
     }
 
+    /// A wall across the straight line, shifted sideways by `dx`.
+    fn wall(dx: f64) -> Vec<Ellipse> {
+        (-3..=3)
+            .map(|i| Ellipse { center: [i as f64 * 0.5 + dx, 0.0], a: 0.4, b: 0.3, theta: 0.0, weight: 1.0 })
+            .collect()
+    }
+
+    #[test]
+    fn the_route_keeps_its_side_until_the_other_is_clearly_shorter() {
+        let (x0, goal) = ([0.0, -1.0], [0.0, 2.0]);
+        // Shifted left, the way round the right end is shorter.
+        let mut g = Guide::new(100, 0.8);
+        assert!(g.carrot(x0, goal, &wall(-0.3), 1.2)[0] > 0.5);
+        // Shifted slightly right, the left is 6 % shorter: a guide without a route goes left,
+        // this one stays right, and one without hysteresis follows the shorter side.
+        assert!(Guide::new(100, 0.8).carrot(x0, goal, &wall(0.1), 1.2)[0] < -0.5);
+        assert!(g.carrot(x0, goal, &wall(0.1), 1.2)[0] > 0.5, "kept the right");
+        let mut off = Guide::new(100, 1.0);
+        off.carrot(x0, goal, &wall(-0.3), 1.2);
+        assert!(off.carrot(x0, goal, &wall(0.1), 1.2)[0] < -0.5);
+        // Shifted far right, the left is much shorter: the route switches.
+        assert!(g.carrot(x0, goal, &wall(1.0), 1.2)[0] < -0.5, "switched");
+        // Nothing in the way forgets the route.
+        assert_eq!(g.carrot(x0, goal, &[], 1.2), goal);
+        assert!(g.carrot(x0, goal, &wall(0.1), 1.2)[0] < -0.5);
+    }
+
     #[test]
     fn a_goal_walled_in_is_found_unreachable_by_the_flood_and_a_reachable_one_is_not() {
-        let mut g = Guide::new(100);
+        let mut g = Guide::new(100, 0.8);
         // A ring of circles round the goal at (3, 3): no free path in.
         let ring: Vec<Ellipse> = (0..16)
             .map(|k| {

@@ -85,7 +85,7 @@ impl Planner {
             qps,
             previous: None,
             fallbacks: 0,
-            guide: Guide::new(cfg_guide_cells()),
+            guide: Guide::new(cfg_guide_cells(), config.planner.guide_kept_route_cost),
             m,
             memory: VecDeque::new(),
         }
