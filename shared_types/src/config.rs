@@ -347,11 +347,12 @@ pub struct PlannerConfig {
     /// the goal itself, so it does not stall in front of concave obstacle sets; 0 turns the
     /// guide off (pure goal tracking, as printed in the paper).
     pub guide_lookahead: f64,
-    /// The guide's A* charges this fraction of a step's length on or next to the previous
-    /// step's path, so the route only switches side for one more than (1 - this) shorter: the
-    /// robot turns its camera with its motion, the sets change with the view, and without
-    /// hysteresis the shortest route can flip every step and the robot dither in place. 1 turns
-    /// it off.
+    /// When the guide's carrot would turn more than 90 degrees from one step to the next (the
+    /// route flips side), its A* runs again charging this fraction of a step's length on or
+    /// next to the previous step's path, so the route only flips for one more than (1 - this)
+    /// shorter: the robot turns its camera with its motion, the sets change with the view, and
+    /// without hysteresis the shortest route can flip every step and the robot dither in place.
+    /// 1 turns it off.
     pub guide_kept_route_cost: f64,
     /// Ellipses of the last this many steps stay barriers (in the world frame) after they left
     /// the camera's view, unless a current ellipse covers their centre; 0 = memoryless, as in

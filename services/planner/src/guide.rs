@@ -23,12 +23,16 @@ pub(crate) struct Guide {
     seen: Vec<bool>,
     queue: Vec<u32>,
     /// Cells on or next to the previous step's path, and the fraction of a step's length a
-    /// step onto them costs (`planner.guide_kept_route_cost`). Without it the robot could
-    /// dither in place: heading follows the command, the view the heading, the sets the view,
-    /// and the shortest route flipped side every step (multi-sofa seeds 9,000,010 with GM-IPC
-    /// and 9,000,033 with the oracle sat 400 steps in such a two-step cycle).
+    /// step onto them costs when the route would flip side (`planner.guide_kept_route_cost`).
+    /// Without it the robot could dither in place: heading follows the command, the view the
+    /// heading, the sets the view, and the shortest route flipped side every step (multi-sofa
+    /// seeds 9,000,010 with GM-IPC and 9,000,033 with the oracle sat 400 steps in such a
+    /// two-step cycle). Only on a flip, since a discount every step bends every path a little
+    /// and moves the closed-loop steps the models were calibrated on.
     kept: Vec<bool>,
     kept_cost: f64,
+    /// The previous step's carrot direction from the robot.
+    last_dir: Option<[f64; 2]>,
 }
 
 #[derive(PartialEq)]
@@ -66,6 +70,7 @@ impl Guide {
             queue: Vec::new(),
             kept: vec![false; n],
             kept_cost,
+            last_dir: None,
         }
     }
 
@@ -80,10 +85,13 @@ impl Guide {
     }
 
     /// The point `lookahead` metres along the shortest free path from `x0` to `goal`; the goal
-    /// itself when it is nearer, there is nothing in the way, or no free path exists.
+    /// itself when it is nearer, there is nothing in the way, or no free path exists. When that
+    /// point lies more than 90 degrees from the previous step's (the route flips side), the
+    /// search runs again with the previous path discounted (`kept_cost`), so the route only
+    /// flips for one clearly shorter; otherwise the path is the plain shortest one.
     pub fn carrot(&mut self, x0: [f64; 2], goal: [f64; 2], ellipses: &[Ellipse], lookahead: f64) -> [f64; 2] {
         if ellipses.is_empty() {
-            self.kept.fill(false);
+            self.forget_route();
             return goal;
         }
         self.blocked.fill(false);
@@ -109,14 +117,29 @@ impl Guide {
         self.blocked[start] = false;
         self.blocked[end] = false;
         if self.enclosed(end, start) {
-            self.kept.fill(false);
+            self.forget_route();
             return goal;
         }
-        let Some(path) = self.search(start, end) else {
-            self.kept.fill(false);
+        let Some(mut path) = self.search(start, end, 1.0) else {
+            self.forget_route();
             return goal;
         };
+        let mut carrot = self.along(&path, x0, goal, end, lookahead);
+        let dir = [carrot[0] - x0[0], carrot[1] - x0[1]];
+        let flipped = self.last_dir.is_some_and(|d| d[0] * dir[0] + d[1] * dir[1] < 0.0);
+        if flipped && self.kept_cost < 1.0 {
+            if let Some(kept) = self.search(start, end, self.kept_cost) {
+                carrot = self.along(&kept, x0, goal, end, lookahead);
+                path = kept;
+            }
+        }
         self.keep_route(&path);
+        self.last_dir = Some([carrot[0] - x0[0], carrot[1] - x0[1]]);
+        carrot
+    }
+
+    /// The point `lookahead` metres along `path` (cells from `end` back to the robot's).
+    fn along(&self, path: &[u32], x0: [f64; 2], goal: [f64; 2], end: usize, lookahead: f64) -> [f64; 2] {
         let mut prev = x0;
         let mut left = lookahead;
         for &c in path.iter().rev().skip(1) {
@@ -130,6 +153,11 @@ impl Guide {
             prev = p;
         }
         goal
+    }
+
+    fn forget_route(&mut self) {
+        self.kept.fill(false);
+        self.last_dir = None;
     }
 
     /// Whether the free cells 4-connected to `end` (A* moves diagonally only where both
@@ -179,14 +207,15 @@ impl Guide {
         }
     }
 
-    /// Cells from `end` back to `start`.
-    fn search(&mut self, start: usize, end: usize) -> Option<Vec<u32>> {
+    /// Cells from `end` back to `start`; a step onto a kept cell costs `kept_cost` of its
+    /// length (1: the plain shortest path).
+    fn search(&mut self, start: usize, end: usize, kept_cost: f64) -> Option<Vec<u32>> {
         self.cost.fill(f64::INFINITY);
         self.parent.fill(u32::MAX);
         self.heap.clear();
         let target = self.centre(end);
         // Scaled by the kept route's discount, the distance still never overestimates.
-        let kept = self.kept_cost;
+        let kept = kept_cost;
         let h = |g: &Guide, c: usize| {
             let p = g.centre(c);
             kept * (p[0] - target[0]).hypot(p[1] - target[1])
@@ -226,7 +255,7 @@ impl Guide {
                     continue;
                 }
                 let step = if di != 0 && dj != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * self.size;
-                let g = self.cost[c] + if self.kept[d] { self.kept_cost * step } else { step };
+                let g = self.cost[c] + if self.kept[d] { kept_cost * step } else { step };
                 if g < self.cost[d] {
                     self.cost[d] = g;
                     self.parent[d] = cell;
@@ -301,11 +330,11 @@ mod tests {
         assert_eq!(g.carrot([-3.0, -3.0], [3.0, 3.0], &ring, 1.2), [3.0, 3.0], "no path: the goal itself");
         let (start, end) = (g.cell_of([-3.0, -3.0]), g.cell_of([3.0, 3.0]));
         assert!(g.enclosed(end, start));
-        assert!(g.search(start, end).is_none(), "A* agrees");
+        assert!(g.search(start, end, 1.0).is_none(), "A* agrees");
         // Open the ring: the flood reaches far, and A* finds the way.
         let open: Vec<Ellipse> = ring.iter().copied().skip(3).collect();
         g.carrot([-3.0, -3.0], [3.0, 3.0], &open, 1.2);
         assert!(!g.enclosed(end, start));
-        assert!(g.search(start, end).is_some());
+        assert!(g.search(start, end, 1.0).is_some());
     }
 }
