@@ -1,6 +1,7 @@
 //! The shipped mixed model drives through the scene files of launch/scenes, whose furniture
 //! shapes no scenario has (a U-shaped sectional, a desk with a return whose tops the camera
-//! cannot see, three obstacles where scenarios have two): it reaches the goal without touching
+//! cannot see, three obstacles where scenarios have two, a bench on legs between two ottomans,
+//! a tall bookshelf beside an armchair): it reaches the goal without touching
 //! any footprint, and its run writes the step pictures. Lockstep runs are deterministic.
 
 use std::path::Path;
@@ -13,7 +14,7 @@ use common::gmipc;
 fn the_shipped_mixed_model_reaches_the_goal_in_unseen_furniture() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let model = root.join("models/gm-ipc-mixed.safetensors");
-    for scene in ["u-sectional", "desk-return", "sofa-and-table"] {
+    for scene in ["u-sectional", "desk-return", "sofa-and-table", "bench-ottomans", "shelf-armchair"] {
         let out = std::env::temp_dir().join(format!("gmipc-scene-nav-{scene}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&out);
         let file = root.join(format!("launch/scenes/{scene}.toml"));
