@@ -133,7 +133,9 @@ impl Guide {
                 path = kept;
             }
         }
-        self.keep_route(&path);
+        if self.kept_cost < 1.0 {
+            self.keep_route(&path);
+        }
         self.last_dir = Some([carrot[0] - x0[0], carrot[1] - x0[1]]);
         carrot
     }
@@ -215,10 +217,9 @@ impl Guide {
         self.heap.clear();
         let target = self.centre(end);
         // Scaled by the kept route's discount, the distance still never overestimates.
-        let kept = kept_cost;
         let h = |g: &Guide, c: usize| {
             let p = g.centre(c);
-            kept * (p[0] - target[0]).hypot(p[1] - target[1])
+            kept_cost * (p[0] - target[0]).hypot(p[1] - target[1])
         };
         self.cost[start] = 0.0;
         self.heap.push(Open { f: h(self, start), cell: start as u32 });
@@ -271,24 +272,22 @@ impl Guide {
 mod tests {
     use super::*;
 
+    /// A wall across the straight line, shifted sideways by `dx`.
+    fn wall(dx: f64) -> Vec<Ellipse> {
+        (-3..=3)
+            .map(|i| Ellipse { center: [i as f64 * 0.5 + dx, 0.0], a: 0.4, b: 0.3, theta: 0.0, weight: 1.0 })
+            .collect()
+    }
+
     #[test]
     fn the_carrot_goes_round_a_wall_of_ellipses() {
-        let wall: Vec<Ellipse> = (-3..=3)
-            .map(|i| Ellipse { center: [i as f64 * 0.5, 0.0], a: 0.4, b: 0.3, theta: 0.0, weight: 1.0 })
-            .collect();
+        let wall = wall(0.0);
         let mut g = Guide::new(100, 0.8);
         let c = g.carrot([0.0, -1.0], [0.0, 2.0], &wall, 1.2);
         // Straight ahead is blocked: the carrot leads sideways towards an end of the wall.
         assert!(c[0].abs() > 0.5, "{c:?}");
         assert!(wall.iter().all(|e| e.h(c) >= 0.0));
         assert_eq!(g.carrot([0.0, -1.0], [0.0, 2.0], &[], 1.2), [0.0, 2.0]);
-    }
-
-    /// A wall across the straight line, shifted sideways by `dx`.
-    fn wall(dx: f64) -> Vec<Ellipse> {
-        (-3..=3)
-            .map(|i| Ellipse { center: [i as f64 * 0.5 + dx, 0.0], a: 0.4, b: 0.3, theta: 0.0, weight: 1.0 })
-            .collect()
     }
 
     #[test]
