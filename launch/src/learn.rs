@@ -10,7 +10,7 @@ use gmipc_ipc::calibrate::{calibrate, needed_scales};
 use gmipc_ipc::dataset::{FORMAT, Manifest, Split, SplitInfo, write_atomic};
 use gmipc_ipc::model::{Architecture, Head};
 use gmipc_ipc::persist::{self, ModelInfo};
-use gmipc_ipc::train::{TrainOptions, train};
+use gmipc_ipc::train::{TrainOptions, train_from};
 use gmipc_sim::Scenario;
 use shared_types::config::MapSettings;
 
@@ -109,6 +109,10 @@ pub struct TrainArgs {
     /// model's architecture.
     #[arg(long)]
     slot_above_floor: bool,
+    /// Start from this model file's weights instead of fresh ones (fine-tuning on other data).
+    /// Its architecture must be the one the other flags ask for (components, head, slot inputs).
+    #[arg(long, value_name = "MODEL.safetensors")]
+    init: Option<PathBuf>,
     /// Ablation: drop the NLL term.
     #[arg(long)]
     no_nll: bool,
@@ -470,6 +474,16 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         slot_heights: args.slot_heights,
         slot_above_floor: args.slot_above_floor,
     };
+    if let Some(init) = &args.init {
+        let info = persist::load_info(init).map_err(|e| Failure::input(format!("--init: {e}")))?;
+        if info.architecture != arch {
+            return Err(Failure::input(format!(
+                "--init {} is a model of {:?}, but these flags and data ask for {arch:?}: pass the flags it was trained with (components, head, slot inputs)",
+                init.display(),
+                info.architecture
+            )));
+        }
+    }
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", dir.display())))?;
@@ -491,11 +505,12 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     let mut csv =
         String::from("epoch,train_loss,train_inclusion,val_inclusion,learning_rate,seconds,samples_per_s\n");
     let device = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;
-    let (model, logs) = train(&train_split, &val_split, &opts, &arch, &device, |l| {
-        let [e, loss, incl, val, lr, sec, rate] = epoch_figures(l);
-        println!("{e:>5} {loss:>10.4} {incl:>10.4} {val:>10.4} {lr:>9.2e} {sec:>7.1} {rate:>9.1}");
-    })
-    .map_err(Failure::runtime)?;
+    let (model, logs) =
+        train_from(&train_split, &val_split, &opts, &arch, args.init.as_deref(), &device, |l| {
+            let [e, loss, incl, val, lr, sec, rate] = epoch_figures(l);
+            println!("{e:>5} {loss:>10.4} {incl:>10.4} {val:>10.4} {lr:>9.2e} {sec:>7.1} {rate:>9.1}");
+        })
+        .map_err(Failure::runtime)?;
     for l in &logs {
         let row: Vec<String> = epoch_figures(l).iter().map(|v| v.to_string()).collect();
         csv.push_str(&(row.join(",") + "\n"));
@@ -509,8 +524,9 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         smoothing: opts.smoothing,
         name,
         trained_on: format!(
-            "{} ({scenario})",
-            args.data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
+            "{} ({scenario}){}",
+            args.data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", "),
+            args.init.as_ref().map(|p| format!(", from {}", p.display())).unwrap_or_default()
         ),
         options: serde_json::to_value(&opts).unwrap_or_default(),
         val_inclusion: Some(best),

@@ -76,6 +76,24 @@ fn a_slot_shape_and_heights_model_says_so_in_its_sidecar_and_serves() {
     assert_eq!(side["architecture"]["slot_shape"], serde_json::Value::Bool(true), "{side}");
     assert_eq!(side["architecture"]["slot_heights"], serde_json::Value::Bool(true), "{side}");
     assert_eq!(side["architecture"]["slot_above_floor"], serde_json::Value::Bool(true), "{side}");
+    // Fine-tuning from it: the same flags start from its weights; other flags are refused
+    // before any training, naming the file.
+    let tuned = dir.join("tuned.safetensors");
+    let tune = |extra: &[&str]| {
+        let mut args = vec!["train", "--data", data.to_str().unwrap(), "--components", "4", "--epochs", "1"];
+        args.extend(["--init", model.to_str().unwrap(), "--out", tuned.to_str().unwrap()]);
+        args.extend(extra);
+        gmipc(&args)
+    };
+    let o = tune(&["--slot-shape"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--init"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!tuned.exists());
+    let o = tune(&["--slot-shape", "--slot-heights", "--slot-above-floor"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let side: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("tuned.json")).unwrap()).unwrap();
+    assert!(side["trained_on"].as_str().is_some_and(|t| t.contains("from")), "{side}");
     // The file loads with the wider input and drives a closed-loop trial.
     let out = dir.join("eval");
     let o = gmipc(&[

@@ -427,6 +427,20 @@ pub fn train(
     opts: &TrainOptions,
     arch: &Architecture,
     device: &Device,
+    progress: impl FnMut(&EpochLog),
+) -> Result<(GmIpc, Vec<EpochLog>), String> {
+    train_from(train, val, opts, arch, None, device, progress)
+}
+
+/// `train`, starting from the weights of the model file `init` (of the same architecture)
+/// instead of fresh ones: a shipped model fine-tuned on other data.
+pub fn train_from(
+    train: &Split,
+    val: &Split,
+    opts: &TrainOptions,
+    arch: &Architecture,
+    init: Option<&std::path::Path>,
+    device: &Device,
     mut progress: impl FnMut(&EpochLog),
 ) -> Result<(GmIpc, Vec<EpochLog>), String> {
     if train.steps() == 0 || val.steps() == 0 {
@@ -444,7 +458,20 @@ pub fn train(
     }
     let ad = device.clone().autodiff();
     ad.seed(opts.seed);
-    let mut model = GmIpc::new(arch, &ad);
+    let mut model = match init {
+        Some(path) => {
+            let (model, info) = crate::persist::load(path, &ad)?;
+            if info.architecture != *arch {
+                return Err(format!(
+                    "{} is a model of {:?}, not of the architecture asked for, {arch:?} (components, head and slot inputs must match)",
+                    path.display(),
+                    info.architecture
+                ));
+            }
+            model
+        }
+        None => GmIpc::new(arch, &ad),
+    };
     let mut optim = AdamConfig::new().init();
     let per_epoch = train.steps().div_ceil(opts.batch);
     let mut sched =

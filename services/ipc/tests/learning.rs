@@ -352,3 +352,31 @@ fn calibration_scores_every_step_whose_map_has_cells_whatever_their_heights() {
         assert!(need.iter().all(|row| !row.is_empty()), "a step with map cells was left unscored");
     }
 }
+
+#[test]
+fn training_can_start_from_a_model_file_of_the_same_architecture() {
+    let data = split(6, 0.0);
+    let device = Device::flex();
+    device.seed(3);
+    let short = TrainOptions { epochs: 3, ..opts() };
+    let (first, _) = train(&data, &data, &short, &arch(), &device, |_| {}).unwrap();
+    let d = std::env::temp_dir().join(format!("gmipc-init-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let path = d.join("first.safetensors");
+    persist::save(&first, &ModelInfo { architecture: arch(), ..info() }, &path).unwrap();
+    let after_first = evaluate(&first, &data, &short, &device);
+    // One more epoch from the saved weights ends near where the first run left off; one epoch
+    // from fresh weights does not get there.
+    let one = TrainOptions { epochs: 1, ..opts() };
+    let (resumed, _) =
+        gmipc_ipc::train::train_from(&data, &data, &one, &arch(), Some(&path), &device, |_| {}).unwrap();
+    let (fresh, _) = train(&data, &data, &one, &arch(), &device, |_| {}).unwrap();
+    let (r, f) = (evaluate(&resumed, &data, &one, &device), evaluate(&fresh, &data, &one, &device));
+    assert!(r < 1.2 * after_first && r < f, "resumed {r}, fresh {f}, after the first run {after_first}");
+    // Another architecture is refused, naming the file.
+    let e = gmipc_ipc::train::train_from(&data, &data, &one, &slot_arch(), Some(&path), &device, |_| {})
+        .err()
+        .unwrap();
+    assert!(e.contains("first.safetensors") && e.contains("architecture"), "{e}");
+    std::fs::remove_dir_all(d).unwrap();
+}
