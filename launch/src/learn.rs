@@ -475,14 +475,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         slot_above_floor: args.slot_above_floor,
     };
     if let Some(init) = &args.init {
-        let info = persist::load_info(init).map_err(|e| Failure::input(format!("--init: {e}")))?;
-        if info.architecture != arch {
-            return Err(Failure::input(format!(
-                "--init {} is a model of {:?}, but these flags and data ask for {arch:?}: pass the flags it was trained with (components, head, slot inputs)",
-                init.display(),
-                info.architecture
-            )));
-        }
+        persist::load_info_for(init, &arch).map_err(|e| Failure::input(format!("--init: {e}")))?;
     }
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

@@ -96,6 +96,20 @@ pub fn save_info(info: &ModelInfo, weights: &Path) -> Result<(), String> {
     write_atomic(&side, json.as_bytes()).map_err(|e| format!("cannot write {}: {e}", side.display()))
 }
 
+/// The sidecar of a weights file, refused unless the model is of architecture `arch` (a file
+/// to start training from).
+pub fn load_info_for(weights: &Path, arch: &Architecture) -> Result<ModelInfo, String> {
+    let info = load_info(weights)?;
+    if info.architecture != *arch {
+        return Err(format!(
+            "{} is a model of {:?}, not of the architecture asked for, {arch:?}: pass the flags it was trained with (components, head, slot inputs)",
+            weights.display(),
+            info.architecture
+        ));
+    }
+    Ok(info)
+}
+
 /// The sidecar of a weights file, checked.
 pub fn load_info(weights: &Path) -> Result<ModelInfo, String> {
     let side = sidecar_path(weights);

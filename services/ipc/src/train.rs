@@ -460,15 +460,8 @@ pub fn train_from(
     ad.seed(opts.seed);
     let mut model = match init {
         Some(path) => {
-            let (model, info) = crate::persist::load(path, &ad)?;
-            if info.architecture != *arch {
-                return Err(format!(
-                    "{} is a model of {:?}, not of the architecture asked for, {arch:?} (components, head and slot inputs must match)",
-                    path.display(),
-                    info.architecture
-                ));
-            }
-            model
+            crate::persist::load_info_for(path, arch)?;
+            crate::persist::load(path, &ad)?.0
         }
         None => GmIpc::new(arch, &ad),
     };

@@ -22,13 +22,15 @@ pub(crate) struct Guide {
     heap: BinaryHeap<Open>,
     seen: Vec<bool>,
     queue: Vec<u32>,
-    /// Cells on or next to the previous step's path, and the fraction of a step's length a
-    /// step onto them costs when the route would flip side (`planner.guide_kept_route_cost`).
+    /// The previous step's path; on a flip, the cells on or next to it (`kept`, marked only
+    /// then) and the fraction of a step's length a step onto them costs
+    /// (`planner.guide_kept_route_cost`).
     /// Without it the robot could dither in place: heading follows the command, the view the
     /// heading, the sets the view, and the shortest route flipped side every step (multi-sofa
     /// seeds 9,000,010 with GM-IPC and 9,000,033 with the oracle sat 400 steps in such a
     /// two-step cycle). Only on a flip, since a discount every step bends every path a little
     /// and moves the closed-loop steps the models were calibrated on.
+    route: Vec<u32>,
     kept: Vec<bool>,
     kept_cost: f64,
     /// The previous step's carrot direction from the robot.
@@ -68,6 +70,7 @@ impl Guide {
             heap: BinaryHeap::new(),
             seen: vec![false; n],
             queue: Vec::new(),
+            route: Vec::new(),
             kept: vec![false; n],
             kept_cost,
             last_dir: None,
@@ -127,15 +130,14 @@ impl Guide {
         let mut carrot = self.along(&path, x0, goal, end, lookahead);
         let dir = [carrot[0] - x0[0], carrot[1] - x0[1]];
         let flipped = self.last_dir.is_some_and(|d| d[0] * dir[0] + d[1] * dir[1] < 0.0);
-        if flipped && self.kept_cost < 1.0 {
+        if flipped && self.kept_cost < 1.0 && !self.route.is_empty() {
+            self.mark_route();
             if let Some(kept) = self.search(start, end, self.kept_cost) {
                 carrot = self.along(&kept, x0, goal, end, lookahead);
                 path = kept;
             }
         }
-        if self.kept_cost < 1.0 {
-            self.keep_route(&path);
-        }
+        self.route = path;
         self.last_dir = Some([carrot[0] - x0[0], carrot[1] - x0[1]]);
         carrot
     }
@@ -158,7 +160,7 @@ impl Guide {
     }
 
     fn forget_route(&mut self) {
-        self.kept.fill(false);
+        self.route.clear();
         self.last_dir = None;
     }
 
@@ -195,11 +197,11 @@ impl Guide {
         true
     }
 
-    /// Marks `path` and its 8 neighbours as the kept route of the next search.
-    fn keep_route(&mut self, path: &[u32]) {
+    /// Marks the previous path and its 8 neighbours as the kept cells of the next search.
+    fn mark_route(&mut self) {
         self.kept.fill(false);
         let n = self.cells as i64;
-        for &c in path {
+        for &c in &self.route {
             let (i, j) = ((c as usize % self.cells) as i64, (c as usize / self.cells) as i64);
             for (a, b) in (-1..=1).flat_map(|di| (-1..=1).map(move |dj| (i + di, j + dj))) {
                 if a >= 0 && b >= 0 && a < n && b < n {
@@ -256,7 +258,7 @@ impl Guide {
                     continue;
                 }
                 let step = if di != 0 && dj != 0 { std::f64::consts::SQRT_2 } else { 1.0 } * self.size;
-                let g = self.cost[c] + if self.kept[d] { kept_cost * step } else { step };
+                let g = self.cost[c] + if kept_cost < 1.0 && self.kept[d] { kept_cost * step } else { step };
                 if g < self.cost[d] {
                     self.cost[d] = g;
                     self.parent[d] = cell;
