@@ -109,6 +109,10 @@ pub struct TrainArgs {
     /// model's architecture.
     #[arg(long)]
     slot_above_floor: bool,
+    /// Slot head: hidden width of the MLP every slot goes through (saved in the model's
+    /// architecture).
+    #[arg(long, default_value_t = SLOT_HIDDEN, value_name = "N")]
+    slot_width: usize,
     /// Start from this model file's weights instead of fresh ones (fine-tuning on other data).
     /// Its architecture must be the one the other flags ask for (components, head, slot inputs).
     #[arg(long, value_name = "MODEL.safetensors")]
@@ -280,6 +284,9 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
     if args.epochs == 0 {
         return Err(Failure::input("--epochs must be at least 1"));
     }
+    if !(4..=1024).contains(&args.slot_width) {
+        return Err(Failure::input(format!("--slot-width {}: must be 4-1024", args.slot_width)));
+    }
     let head = if args.head == "slots" { Head::Slots } else { Head::Attention };
     if head == Head::Slots && args.components % 2 != 0 {
         return Err(Failure::input(format!(
@@ -291,6 +298,7 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
         (args.slot_shape, "--slot-shape"),
         (args.slot_heights, "--slot-heights"),
         (args.slot_above_floor, "--slot-above-floor"),
+        (args.slot_width != SLOT_HIDDEN, "--slot-width"),
     ] {
         if on && head != Head::Slots {
             return Err(Failure::input(format!(
@@ -467,7 +475,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
     let arch = Architecture {
         components: args.components,
         grid: train_split.width,
-        fusion: if head == Head::Slots { SLOT_HIDDEN } else { 256 },
+        fusion: if head == Head::Slots { args.slot_width } else { 256 },
         max_trace: args.max_trace,
         head,
         slot_shape: args.slot_shape,

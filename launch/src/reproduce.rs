@@ -17,6 +17,11 @@ pub struct Args {
     /// A small version (a few trials and one epoch everywhere) that checks the whole chain.
     #[arg(long)]
     quick: bool,
+    /// The sizes the shipped models/ were made with: 150 oracle-driven and 150 DAgger trials
+    /// per scenario, Ellip baselines 12 epochs, calibration 160 closed-loop trials x 4 rounds at
+    /// epsilon 0.015 (several hours on two cores; the default is the same recipe, smaller).
+    #[arg(long, conflicts_with = "quick")]
+    shipped_sizes: bool,
     /// Output directory: data/, models/, eval/, logs/, tables/, figures/.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -27,14 +32,14 @@ pub struct Args {
     /// Jobs run at once.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
-    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 12).
+    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 40).
     #[arg(long, value_name = "N")]
     calibration_trials: Option<usize>,
     /// Rounds at most of each `gmipc calibrate` (default 3).
     #[arg(long, value_name = "N")]
     calibration_rounds: Option<usize>,
     /// Epsilon of each `gmipc calibrate`: a new step should be valid with probability at
-    /// least 1 - EPSILON (default 0.025; the mean missed fraction of V_t is also held at 0.008).
+    /// least 1 - EPSILON (default 0.02; the mean missed fraction of V_t is also held at 0.008).
     #[arg(long, value_name = "EPSILON")]
     calibration_epsilon: Option<f64>,
 }
@@ -61,7 +66,15 @@ const FULL: Sizes = Sizes {
     attention_epochs: 6,
     validity_trials: 20,
     nav_trials: 50,
-    calibration: (12, 3, 0.025, 0.008),
+    calibration: (40, 3, 0.02, 0.008),
+};
+const SHIPPED: Sizes = Sizes {
+    data_trials: 150,
+    epochs: 30,
+    attention_epochs: 12,
+    validity_trials: 20,
+    nav_trials: 50,
+    calibration: (160, 4, 0.015, 0.008),
 };
 // Two trials of a one-epoch model: epsilon 0.5 so that the chain runs, not a calibration.
 const QUICK: Sizes = Sizes {
@@ -76,20 +89,71 @@ const QUICK: Sizes = Sizes {
 /// calibration seeds (datagen's offsets from seed 0).
 const DAGGER_SEED: &str = "200";
 
-/// A model of the paper: (file stem, scenario its data comes from, K, extra train flags).
-/// GM-IPC has the slot head (four clusters of two components); the Ellip baselines are the
-/// attention network with one or two components over everything seen.
-pub fn models() -> Vec<(String, &'static str, usize, Vec<&'static str>)> {
+/// A model of the paper and the recipe that trains it.
+pub struct Recipe {
+    /// File stem under models/.
+    pub name: String,
+    /// The scenario it is calibrated and evaluated on.
+    pub scenario: &'static str,
+    pub k: usize,
+    /// Scenarios whose data (oracle-driven and DAgger) it is trained on.
+    pub data: Vec<&'static str>,
+    /// Extra `gmipc train` flags.
+    pub flags: Vec<&'static str>,
+    /// `gmipc calibrate --serve-weight` (slot heads).
+    pub serve_weight: Option<&'static str>,
+}
+
+/// The GM-IPC recipe of each scenario, as the shipped files were trained (docs/RESULTS.md:
+/// per-obstacle inclusion and the calibrated area from session 15, the cluster's shape for
+/// chair and sofa from session 16, multi-sofa on the sofa's data too from session 17 and on
+/// heights without the floor-only cells from session 18; mixed measured best without them).
+fn gm_ipc_flags(scenario: &str) -> (Vec<&'static str>, Vec<&'static str>, &'static str) {
+    let base = vec!["--own-obstacles", "--calibrated-area", "0.4"];
+    match scenario {
+        "chair" => ([base, vec!["--slot-shape"]].concat(), vec!["chair"], "0.25"),
+        "sofa" => ([base, vec!["--slot-shape"]].concat(), vec!["sofa"], "0.25"),
+        "multi-sofa" => (
+            [base, vec!["--slot-shape", "--slot-heights", "--slot-above-floor"]].concat(),
+            vec!["multi-sofa", "sofa"],
+            "0.05",
+        ),
+        _ => (base, vec!["mixed"], "0.05"),
+    }
+}
+
+/// Every model of the tables. GM-IPC has the slot head (four clusters of two components); the
+/// Ellip baselines are the attention network with one or two components over everything seen,
+/// on the GM-IPC model's data.
+pub fn models() -> Vec<Recipe> {
     let mut v = Vec::new();
     for s in SCENARIOS {
-        v.push((format!("gm-ipc-{s}"), s, GM_IPC_K, vec![]));
-        v.push((format!("ellip-1-{s}"), s, 1, vec!["--head", "attention"]));
-        if s == "multi-sofa" || s == "mixed" {
-            v.push((format!("ellip-2-{s}"), s, 2, vec!["--head", "attention"]));
+        let (flags, data, serve) = gm_ipc_flags(s);
+        let gm = |name: String, extra: &[&'static str]| Recipe {
+            name,
+            scenario: s,
+            k: GM_IPC_K,
+            data: data.clone(),
+            flags: [flags.clone(), extra.to_vec()].concat(),
+            serve_weight: Some(serve),
+        };
+        v.push(gm(format!("gm-ipc-{s}"), &[]));
+        if s == "sofa" {
+            v.push(gm("gm-ipc-sofa-no-nll".into(), &["--no-nll"]));
+            v.push(gm("gm-ipc-sofa-no-empty".into(), &["--no-empty"]));
+        }
+        let ellips: &[usize] = if s == "multi-sofa" || s == "mixed" { &[1, 2] } else { &[1] };
+        for &k in ellips {
+            v.push(Recipe {
+                name: format!("ellip-{k}-{s}"),
+                scenario: s,
+                k,
+                data: vec![s],
+                flags: vec!["--head", "attention"],
+                serve_weight: None,
+            });
         }
     }
-    v.push(("gm-ipc-sofa-no-nll".into(), "sofa", GM_IPC_K, vec!["--no-nll"]));
-    v.push(("gm-ipc-sofa-no-empty".into(), "sofa", GM_IPC_K, vec!["--no-empty"]));
     v
 }
 
@@ -141,6 +205,8 @@ fn data_jobs(a: &Args, sizes: &Sizes, out: &str) -> Vec<Job> {
         let driver = format!("{out}/dagger/gm-ipc-{s}-round0.safetensors");
         let k = GM_IPC_K.to_string();
         let mut args = vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &driver];
+        args.extend(["--patience", SLOT_PATIENCE]);
+        args.extend(gm_ipc_flags(s).0);
         if a.quick {
             args.push("--no-calibration");
         }
@@ -171,25 +237,21 @@ fn data_jobs(a: &Args, sizes: &Sizes, out: &str) -> Vec<Job> {
 /// Every model of the tables: trained on both data sets, then calibrated closed loop.
 fn train_jobs(a: &Args, sizes: &Sizes, out: &str, md: &str) -> Vec<Job> {
     let mut jobs = Vec::new();
-    for (name, s, k, flags) in models() {
-        let (data, dagger) = (format!("{out}/data/{s}"), format!("{out}/data/{s}-dagger"));
-        let attention = flags.windows(2).any(|f| f == ["--head", "attention"]);
+    for m in models() {
+        let attention = m.flags.windows(2).any(|f| f == ["--head", "attention"]);
         let e = if attention { sizes.attention_epochs } else { sizes.epochs }.to_string();
-        let k = k.to_string();
-        let file = format!("{md}/{name}.safetensors");
-        let mut args = vec![
-            "train",
-            "--data",
-            &data,
-            "--data",
-            &dagger,
-            "--components",
-            &k,
-            "--epochs",
-            &e,
-            "--out",
-            &file,
-        ];
+        let k = m.k.to_string();
+        let file = format!("{md}/{}.safetensors", m.name);
+        let data: Vec<String> = m
+            .data
+            .iter()
+            .flat_map(|d| [format!("{out}/data/{d}"), format!("{out}/data/{d}-dagger")])
+            .collect();
+        let mut args = vec!["train"];
+        for d in &data {
+            args.extend(["--data", d.as_str()]);
+        }
+        args.extend(["--components", &k, "--epochs", &e, "--out", &file]);
         if !attention {
             args.extend(["--patience", SLOT_PATIENCE]);
         }
@@ -197,8 +259,9 @@ fn train_jobs(a: &Args, sizes: &Sizes, out: &str, md: &str) -> Vec<Job> {
             // Two calibration trials are too few for epsilon 0.02.
             args.push("--no-calibration");
         }
-        args.extend(flags.iter().copied());
-        jobs.push(job(format!("train {name}"), &args, vec![format!("datagen {s} dagger")]));
+        args.extend(m.flags.iter().copied());
+        let after = m.data.iter().map(|d| format!("datagen {d} dagger")).collect();
+        jobs.push(job(format!("train {}", m.name), &args, after));
         let (trials, rounds, epsilon, miss) = sizes.calibration;
         let miss = miss.to_string();
         let (trials, rounds, epsilon) = (
@@ -206,25 +269,25 @@ fn train_jobs(a: &Args, sizes: &Sizes, out: &str, md: &str) -> Vec<Job> {
             a.calibration_rounds.unwrap_or(rounds).to_string(),
             a.calibration_epsilon.unwrap_or(epsilon).to_string(),
         );
-        jobs.push(job(
-            format!("calibrate {name}"),
-            &[
-                "calibrate",
-                "--model",
-                &file,
-                "--scenario",
-                s,
-                "--trials",
-                &trials,
-                "--rounds",
-                &rounds,
-                "--epsilon",
-                &epsilon,
-                "--miss",
-                &miss,
-            ],
-            vec![format!("train {name}")],
-        ));
+        let mut args = vec![
+            "calibrate",
+            "--model",
+            &file,
+            "--scenario",
+            m.scenario,
+            "--trials",
+            &trials,
+            "--rounds",
+            &rounds,
+            "--epsilon",
+            &epsilon,
+            "--miss",
+            &miss,
+        ];
+        if let Some(w) = m.serve_weight {
+            args.extend(["--serve-weight", w]);
+        }
+        jobs.push(job(format!("calibrate {}", m.name), &args, vec![format!("train {}", m.name)]));
     }
     jobs
 }
@@ -270,10 +333,11 @@ fn eval_jobs(a: &Args, sizes: &Sizes, out: &str, md: &str) -> Vec<Job> {
             }
         }
     }
-    for (name, s, _, _) in models() {
-        jobs.push(eval("validity", &["--with-confidence"], &name, s, sizes.validity_trials));
+    for m in models() {
+        let (name, s) = (&m.name, m.scenario);
+        jobs.push(eval("validity", &["--with-confidence"], name, s, sizes.validity_trials));
         if (s == "multi-sofa" || s == "mixed") && !name.contains("no-") {
-            jobs.push(eval("nav", &[], &name, s, sizes.nav_trials));
+            jobs.push(eval("nav", &[], name, s, sizes.nav_trials));
         }
     }
     // Figs. 3-5: one evaluation scene per multi-object scenario, GM-IPC against the baselines,
@@ -309,7 +373,13 @@ fn spawn(exe: &Path, j: &Job, logs: &Path) -> Result<Child, Failure> {
 }
 
 pub fn run(a: Args) -> Result<(), Failure> {
-    let sizes = if a.quick { &QUICK } else { &FULL };
+    let sizes = if a.quick {
+        &QUICK
+    } else if a.shipped_sizes {
+        &SHIPPED
+    } else {
+        &FULL
+    };
     if a.calibration_trials == Some(0) || a.calibration_rounds == Some(0) {
         return Err(Failure::input("--calibration-trials and --calibration-rounds must be at least 1"));
     }
@@ -323,8 +393,8 @@ pub fn run(a: Args) -> Result<(), Failure> {
     }
     let models_dir = a.models.clone().unwrap_or_else(|| a.out.join("models"));
     if let Some(m) = &a.models {
-        for (name, ..) in models() {
-            let f = m.join(format!("{name}.safetensors"));
+        for r in models() {
+            let f = m.join(format!("{}.safetensors", r.name));
             gmipc_ipc::persist::load_info(&f).map_err(|e| Failure::input(format!("--models: {e}")))?;
         }
     }

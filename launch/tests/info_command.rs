@@ -53,17 +53,17 @@ fn unknown_compute_policy_is_an_input_error() {
     assert!(text(&out.stderr).contains("\"tpu\""));
 }
 
-fn config_file(name: &str, body: &[u8]) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gmipc-info-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+/// `body` in a file named `name`, in a directory removed when the test ends (pass or fail).
+fn config_file(name: &str, body: &[u8]) -> (shared_types::files::ScratchDir, PathBuf) {
+    let dir = shared_types::files::ScratchDir::new("gmipc-info-test").unwrap();
     let path = dir.join(name);
     std::fs::write(&path, body).unwrap();
-    path
+    (dir, path)
 }
 
 /// Runs `gmipc info --config` on `body`; returns the single stderr line.
 fn config_error(name: &str, body: &[u8]) -> String {
-    let path = config_file(name, body);
+    let (_dir, path) = config_file(name, body);
     let out = gmipc("cpu", &["info", "--config", path.to_str().unwrap()]);
     let stderr = text(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
@@ -96,7 +96,7 @@ fn missing_config_file_is_reported() {
 
 #[test]
 fn a_valid_config_is_shown_after_validation() {
-    let path = config_file("valid.toml", b"[grid]\ncells = 96\n[compute]\nadapter = \"cpu\"\n");
+    let (_dir, path) = config_file("valid.toml", b"[grid]\ncells = 96\n[compute]\nadapter = \"cpu\"\n");
     let out = Command::new(env!("CARGO_BIN_EXE_gmipc"))
         .args(["info", "--config", path.to_str().unwrap()])
         .env_remove("GMIPC_COMPUTE")

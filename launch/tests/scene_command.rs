@@ -6,10 +6,9 @@ fn gmipc(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_gmipc")).args(args).env("GMIPC_COMPUTE", "cpu").output().unwrap()
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("gmipc-scene-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// Removed when the test ends, pass or fail.
+fn tmp(name: &str) -> shared_types::files::ScratchDir {
+    shared_types::files::ScratchDir::new(&format!("gmipc-scene-test-{name}")).unwrap()
 }
 
 #[test]

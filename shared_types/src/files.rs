@@ -33,6 +33,44 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     result
 }
 
+/// A fresh directory under the system temp dir, named `{prefix}-{pid}-{n}`, removed with
+/// everything in it when dropped: tests and commands leave nothing behind on any path out,
+/// a failed assertion or an early return included.
+pub struct ScratchDir(PathBuf);
+
+impl ScratchDir {
+    pub fn new(prefix: &str) -> std::io::Result<Self> {
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("{prefix}-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        Ok(Self(dir))
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl std::ops::Deref for ScratchDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for ScratchDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -45,6 +83,18 @@ mod tests {
         assert_ne!(a, b);
         assert_eq!(a.parent(), Some(Path::new("d")));
         assert_ne!(temp_path(Path::new("d/m.json")).unwrap(), b, "two writes of one file");
+    }
+
+    #[test]
+    fn a_scratch_dir_is_gone_once_dropped_with_what_it_holds() {
+        let (a, b) = (ScratchDir::new("gmipc-scratch").unwrap(), ScratchDir::new("gmipc-scratch").unwrap());
+        assert_ne!(a.path(), b.path());
+        std::fs::create_dir_all(a.join("sub")).unwrap();
+        std::fs::write(a.join("sub/f"), b"x").unwrap();
+        let kept = a.to_path_buf();
+        drop(a);
+        assert!(!kept.exists());
+        assert!(b.is_dir());
     }
 
     #[test]

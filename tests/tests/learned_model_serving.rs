@@ -6,17 +6,18 @@ use std::process::Command;
 
 use gmipc_ipc::model::{Architecture, GmIpc};
 use gmipc_ipc::persist::{self, ModelInfo};
+use shared_types::files::ScratchDir;
 
 mod common;
 use common::gmipc;
 
-fn model_file(tag: &str) -> PathBuf {
+/// An untrained model file, in a directory removed when the test ends (pass or fail).
+fn model_file(tag: &str) -> (ScratchDir, PathBuf) {
     model_file_with(tag, |_| {})
 }
 
-fn model_file_with(tag: &str, edit: impl Fn(&mut Architecture)) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gmipc-serve-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+fn model_file_with(tag: &str, edit: impl Fn(&mut Architecture)) -> (ScratchDir, PathBuf) {
+    let dir = ScratchDir::new(&format!("gmipc-serve-{tag}")).unwrap();
     let path = dir.join("untrained.safetensors");
     let device = burn::prelude::Device::flex();
     device.seed(1);
@@ -46,12 +47,12 @@ fn model_file_with(tag: &str, edit: impl Fn(&mut Architecture)) -> PathBuf {
         maps: Default::default(),
     };
     persist::save(&GmIpc::new(&arch, &device), &info, &path).unwrap();
-    path
+    (dir, path)
 }
 
 #[test]
 fn a_model_file_is_served_by_the_ipc_stage() {
-    let model = model_file("ok");
+    let (_dir, model) = model_file("ok");
     let out = model.with_file_name("run");
     let o = Command::new(gmipc())
         .args([
@@ -84,7 +85,7 @@ fn a_model_file_is_served_by_the_ipc_stage() {
 fn a_model_that_reads_heights_says_once_when_its_maps_carry_none() {
     use gmipc_ipc::{Provider, ProviderKind};
     use shared_types::stage::IpcRole;
-    let model = model_file_with("heights", |a| {
+    let (_dir, model) = model_file_with("heights", |a| {
         a.head = gmipc_ipc::model::Head::Slots;
         a.slot_above_floor = true;
     });
@@ -115,7 +116,8 @@ fn a_model_that_reads_heights_says_once_when_its_maps_carry_none() {
         assert_eq!(fine.warning(), None);
     }
     // A model that reads occupancy only never warns.
-    let mut plain = Provider::new(ProviderKind::Model(model_file("plain")), &config).unwrap();
+    let (_plain_dir, plain_model) = model_file("plain");
+    let mut plain = Provider::new(ProviderKind::Model(plain_model), &config).unwrap();
     for _ in 0..6 {
         plain.provide(&header, &flat, None);
         assert_eq!(plain.warning(), None);
@@ -124,7 +126,7 @@ fn a_model_that_reads_heights_says_once_when_its_maps_carry_none() {
 
 #[test]
 fn a_truncated_model_file_is_a_clear_error() {
-    let model = model_file("bad");
+    let (_dir, model) = model_file("bad");
     let bytes = std::fs::read(&model).unwrap();
     std::fs::write(&model, &bytes[..bytes.len() / 3]).unwrap();
     let out = model.with_file_name("run");

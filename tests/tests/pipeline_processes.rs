@@ -1,7 +1,7 @@
 //! `gmipc run` as four processes: bit-identical to the in-process runner in lockstep, stages
 //! swappable through the pipeline config, and faults handled (a stage killed, a bad mixture).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
@@ -12,14 +12,14 @@ use gmipc_sim::record::{StepStatus, TRAJECTORY_COLUMNS, read_steps_csv, steps_cs
 use gmipc_sim::{Scenario, Scene};
 use gpu_kernels::Compute;
 use shared_types::config::{ComputePolicy, Config};
+use shared_types::files::ScratchDir;
 
 mod common;
 use common::{bin, example, gmipc};
 
-fn out_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gmipc-pipeline-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// Removed when the test ends, pass or fail.
+fn out_dir(tag: &str) -> ScratchDir {
+    ScratchDir::new(&format!("gmipc-pipeline-{tag}")).unwrap()
 }
 
 /// `gmipc run` with the stage binaries of this build (they sit next to gmipc).

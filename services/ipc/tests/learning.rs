@@ -101,7 +101,6 @@ fn the_slot_head_learns_to_reach_behind_what_it_sees() {
     persist::save(&model, &ModelInfo { architecture: slot_arch(), ..info() }, &path).unwrap();
     let (back, _) = persist::load(&path, &device).unwrap();
     assert_eq!(outputs(&back, &device), out);
-    std::fs::remove_dir_all(d).unwrap();
 }
 
 #[test]
@@ -160,10 +159,9 @@ fn info() -> ModelInfo {
     }
 }
 
-fn dir(tag: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("gmipc-model-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// Removed when the test ends, pass or fail.
+fn dir(tag: &str) -> shared_types::files::ScratchDir {
+    shared_types::files::ScratchDir::new(&format!("gmipc-model-{tag}")).unwrap()
 }
 
 #[test]
@@ -172,7 +170,8 @@ fn a_saved_model_reloads_to_identical_outputs() {
     device.seed(5);
     let model = GmIpc::new(&arch(), &device);
     let before = outputs(&model, &device);
-    let path = dir("roundtrip").join("m.safetensors");
+    let d = dir("roundtrip");
+    let path = d.join("m.safetensors");
     persist::save(&model, &info(), &path).unwrap();
     let (loaded, read) = persist::load(&path, &device).unwrap();
     assert_eq!(read, info());
@@ -200,7 +199,6 @@ fn attention_models_of_earlier_sessions_load_without_the_head_in_their_tensor_na
     let slot = ModelInfo { architecture: slot_arch(), ..info() };
     persist::save_info(&slot, &path).unwrap();
     assert!(persist::load(&path, &device).is_err());
-    std::fs::remove_dir_all(d).unwrap();
 }
 
 #[test]
@@ -258,7 +256,6 @@ fn a_sidecar_without_max_trace_reads_as_the_default_cap() {
     std::fs::write(&side, serde_json::to_vec(&v).unwrap()).unwrap();
     let (_, info) = persist::load(&path, &device).unwrap();
     assert_eq!(info.architecture.max_trace, gmipc_ipc::model::DEFAULT_MAX_TRACE);
-    let _ = std::fs::remove_dir_all(d);
 }
 
 /// `split(n, 0)` with each step's V_t labelled obstacle 0, plus `extra` samples of a second
@@ -327,7 +324,6 @@ fn a_model_is_served_only_on_the_maps_it_was_trained_on() {
     old.as_object_mut().unwrap().remove("maps");
     std::fs::write(persist::sidecar_path(&path), old.to_string()).unwrap();
     assert_eq!(persist::load_info(&path).unwrap().maps, MapSettings::default());
-    std::fs::remove_dir_all(d).unwrap();
 }
 
 #[test]
@@ -360,8 +356,7 @@ fn training_can_start_from_a_model_file_of_the_same_architecture() {
     device.seed(3);
     let short = TrainOptions { epochs: 3, ..opts() };
     let (first, _) = train(&data, &data, &short, &arch(), &device, |_| {}).unwrap();
-    let d = std::env::temp_dir().join(format!("gmipc-init-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
+    let d = dir("init");
     let path = d.join("first.safetensors");
     persist::save(&first, &ModelInfo { architecture: arch(), ..info() }, &path).unwrap();
     let after_first = evaluate(&first, &data, &short, &device);
@@ -378,5 +373,4 @@ fn training_can_start_from_a_model_file_of_the_same_architecture() {
         .err()
         .unwrap();
     assert!(e.contains("first.safetensors") && e.contains("architecture"), "{e}");
-    std::fs::remove_dir_all(d).unwrap();
 }

@@ -19,8 +19,23 @@ pub struct Dump {
 impl Dump {
     /// `MODEL SCENARIO FIRST_SEED TRIALS [CONFIG]` from the command line; exits 2 naming the bad
     /// argument, 1 when the model does not load.
+    #[allow(dead_code)]
     pub fn from_args(name: &str) -> Dump {
-        let args: Vec<String> = std::env::args().skip(1).collect();
+        Self::parse(name, std::env::args().skip(1).collect())
+    }
+
+    /// The first `n` (4) arguments only, for an example that reads more of its own after them.
+    #[allow(dead_code)]
+    pub fn from_args_prefix(name: &str, n: usize) -> Dump {
+        Self::parse(name, std::env::args().skip(1).take(n).collect())
+    }
+
+    #[allow(dead_code)]
+    pub fn scenario(&self) -> Scenario {
+        self.scenario
+    }
+
+    fn parse(name: &str, args: Vec<String>) -> Dump {
         let fail = |code: i32, msg: String| -> ! {
             eprintln!("{name}: {msg}");
             std::process::exit(code)

@@ -1,0 +1,130 @@
+//! Diagnostic: with MODEL driving closed-loop trials, every step's perceived clusters and what
+//! each of several model files would serve for each cluster, so that serving each cluster from
+//! a specialist (a chair file for chairs, a sofa file for sofas) can be scored offline
+//! (`route_score.py` beside it) without building a provider first.
+//!
+//! `cargo run --release -p gmipc-eval --example route_dump -- MODEL SCENARIO FIRST_SEED TRIALS FILE... > routes.csv`
+//!
+//! Rows: `O,trial,obstacle,kind` per obstacle; `R,trial,step,x,y,heading,vx,vy` the robot;
+//! `S,trial,step,slot,cx,cy,cells,along,lateral,
+//! in_view,tallest_m` per cluster (extents in the view frame, m); `C,trial,step,file,slot,mx,my,
+//! xx,xy,yy,weight` per component that FILE serves (file = its index among FILE..., covariance
+//! times its calibrated scale); `P,trial,step,x,y,obstacle` per kept V_t sample;
+//! `F,trial,step,area` the footprint area of V_t. Only steps with V_t samples are written.
+
+mod dump;
+
+use gmipc_ipc::model::{GmIpc, state_features};
+use gmipc_ipc::slot_net::{PER_SLOT, pose_of};
+use gmipc_ipc::slots::extract;
+use shared_types::heights::code_height;
+
+struct File {
+    model: GmIpc,
+    scale: f64,
+    least: f64,
+    above_floor: bool,
+}
+
+fn main() {
+    let files: Vec<String> = std::env::args().skip(5).collect();
+    let device = burn::prelude::Device::flex();
+    let files: Vec<File> = files
+        .iter()
+        .map(|p| {
+            let (model, info) =
+                gmipc_ipc::persist::load(std::path::Path::new(p), &device).unwrap_or_else(|e| {
+                    eprintln!("route_dump: {p}: {e}");
+                    std::process::exit(1)
+                });
+            File {
+                model,
+                scale: info.cov_scale,
+                least: info.serve_threshold(0.05),
+                above_floor: info.architecture.slot_above_floor,
+            }
+        })
+        .collect();
+    if files.is_empty() {
+        eprintln!("route_dump: usage: MODEL SCENARIO FIRST_SEED TRIALS FILE...");
+        std::process::exit(2);
+    }
+    let mut announced = std::collections::HashSet::new();
+    let d = dump::Dump::from_args_prefix("route_dump", 4);
+    let scenario = d.scenario();
+    d.run(|t, sim, s, emit| {
+        if announced.insert(t) {
+            for (i, o) in gmipc_sim::Scene::generate(scenario, t).obstacles.iter().enumerate() {
+                emit(format_args!("O,{t},{i},{:?}", o.kind));
+            }
+        }
+        if !shared_types::heights::any_occupied(s.cells) || s.truth_points.is_empty() {
+            return;
+        }
+        let g = s.map.grid.cells_x as usize;
+        let state = state_features(&gmipc_ipc::dataset::state_vector(&s.map.robot));
+        let pose = pose_of(&state);
+        // The clusters as the first file sees them (without floor-only cells if it cuts them).
+        let mut seen = s.cells.to_vec();
+        if files[0].above_floor {
+            seen.iter_mut().filter(|c| **c <= shared_types::heights::FLOOR_ONLY).for_each(|c| *c = 0);
+        }
+        let slots = extract(&seen, g, &pose, 4);
+        emit(format_args!(
+            "R,{t},{},{},{},{},{},{}",
+            s.seq, pose.position[0], pose.position[1], pose.heading, pose.velocity[0], pose.velocity[1]
+        ));
+        for (j, sl) in slots.iter().enumerate() {
+            let tallest = sl
+                .members
+                .iter()
+                .map(|m| {
+                    let cs = 10.0 / g as f64;
+                    let (cx, cy) = (((m[0] + 5.0) / cs) as usize, ((m[1] + 5.0) / cs) as usize);
+                    code_height(seen[cy.min(g - 1) * g + cx.min(g - 1)]).unwrap_or(0.0)
+                })
+                .fold(0.0f32, f32::max);
+            let [a0, a1, l0, l1] = sl.extent;
+            emit(format_args!(
+                "S,{t},{},{j},{},{},{},{},{},{},{tallest}",
+                s.seq,
+                sl.centroid[0],
+                sl.centroid[1],
+                sl.cells,
+                a1 - a0,
+                l1 - l0,
+                sl.in_view
+            ));
+        }
+        for (f, file) in files.iter().enumerate() {
+            let m = file.model.infer(s.cells, g, &state, &device);
+            let v = |t: burn::prelude::Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
+            let (means, covs) = (v(m.means), v(m.covs));
+            let weights = m.weights.into_data().try_into_vec_as::<f64>().unwrap_or_default();
+            for (k, &w) in weights.iter().enumerate() {
+                // An empty slot's components have weight ~0.
+                if w < file.least {
+                    continue;
+                }
+                let c = &covs[3 * k..3 * k + 3];
+                emit(format_args!(
+                    "C,{t},{},{f},{},{},{},{},{},{},{w}",
+                    s.seq,
+                    k / PER_SLOT,
+                    means[2 * k],
+                    means[2 * k + 1],
+                    c[0] * file.scale,
+                    c[1] * file.scale,
+                    c[2] * file.scale
+                ));
+            }
+        }
+        let stride = s.truth_points.len().div_ceil(256).max(1);
+        for &o in sim.visible() {
+            for p in sim.truth().samples(o).iter().step_by(stride) {
+                emit(format_args!("P,{t},{},{},{},{o}", s.seq, p.x, p.y));
+            }
+        }
+        emit(format_args!("F,{t},{},{}", s.seq, sim.truth().area(sim.visible())));
+    });
+}
