@@ -69,13 +69,18 @@ fn a_slot_shape_and_heights_model_says_so_in_its_sidecar_and_serves() {
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--slot-heights"));
     assert!(!model.exists());
-    let o = train(&["--slot-shape", "--slot-heights", "--slot-above-floor"]);
+    let o = train(&["--slot-width", "2"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--slot-width 2"));
+    assert!(!model.exists());
+    let o = train(&["--slot-shape", "--slot-heights", "--slot-above-floor", "--slot-width", "32"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let side: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("m.json")).unwrap()).unwrap();
     assert_eq!(side["architecture"]["slot_shape"], serde_json::Value::Bool(true), "{side}");
     assert_eq!(side["architecture"]["slot_heights"], serde_json::Value::Bool(true), "{side}");
     assert_eq!(side["architecture"]["slot_above_floor"], serde_json::Value::Bool(true), "{side}");
+    assert_eq!(side["architecture"]["fusion"], 32, "{side}");
     // Fine-tuning from it: the same flags start from its weights; other flags are refused
     // before any training, naming the file.
     let tuned = dir.join("tuned.safetensors");
@@ -89,7 +94,7 @@ fn a_slot_shape_and_heights_model_says_so_in_its_sidecar_and_serves() {
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--init"), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(!tuned.exists());
-    let o = tune(&["--slot-shape", "--slot-heights", "--slot-above-floor"]);
+    let o = tune(&["--slot-shape", "--slot-heights", "--slot-above-floor", "--slot-width", "32"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let side: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.join("tuned.json")).unwrap()).unwrap();

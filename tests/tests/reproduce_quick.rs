@@ -37,6 +37,18 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
         assert!(v.lemma1.bound >= v.lemma1.empirical_clipped_inclusion_loss, "{m}: {v:?}");
         assert_eq!(v.outcomes.len(), v.trials, "{m}: {v:?}");
     }
+    // Each GM-IPC model was trained and calibrated with its shipped file's recipe.
+    let side = |m: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(out.join("models").join(format!("{m}.json"))).unwrap()).unwrap()
+    };
+    let ms = side("gm-ipc-multi-sofa");
+    assert_eq!(ms["architecture"]["slot_above_floor"], true, "{ms}");
+    assert!(ms["trained_on"].as_str().unwrap().contains("sofa-dagger, "), "{ms}");
+    assert_eq!(ms["options"]["own_obstacles"], true, "{ms}");
+    assert_eq!(ms["serve_weight"], 0.05, "{ms}");
+    let chair = side("gm-ipc-chair");
+    assert_eq!((&chair["architecture"]["slot_shape"], &chair["serve_weight"]), (&true.into(), &0.25.into()));
+    assert_eq!(side("gm-ipc-sofa-no-nll")["options"]["alpha"], 0.0);
     let nav: NavReport = read(&out.join("eval/gm-ipc-mixed/nav.json")).unwrap();
     assert_eq!(nav.trials, 1);
     let c: ConfidenceReport = read(&out.join("eval/gm-ipc-mixed/confidence.json")).unwrap();
