@@ -17,10 +17,11 @@ pub struct Args {
     /// A small version (a few trials and one epoch everywhere) that checks the whole chain.
     #[arg(long)]
     quick: bool,
-    /// The sizes the shipped models/ were made with: 150 oracle-driven and 150 DAgger trials
-    /// per scenario, Ellip baselines 12 epochs, calibration 160 closed-loop trials x 4 rounds at
-    /// epsilon 0.015 (several hours on two cores; the default is the same recipe, smaller).
-    #[arg(long, conflicts_with = "quick")]
+    /// About the sizes the shipped models/ were made with: 150 oracle-driven and 150 DAgger
+    /// trials per scenario, Ellip baselines 12 epochs, calibration 160 closed-loop trials x 4
+    /// rounds at epsilon 0.015 (several hours on two cores, not timed). The default is the same
+    /// recipe at 60 + 60 trials and 40 x 3 calibration trials at 0.02.
+    #[arg(long, conflicts_with_all = ["quick", "models"])]
     shipped_sizes: bool,
     /// Output directory: data/, models/, eval/, logs/, tables/, figures/.
     #[arg(long, value_name = "DIR")]
@@ -32,22 +33,24 @@ pub struct Args {
     /// Jobs run at once.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
-    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 40).
+    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 40;
+    /// `--shipped-sizes` 160, `--quick` 2).
     #[arg(long, value_name = "N")]
     calibration_trials: Option<usize>,
-    /// Rounds at most of each `gmipc calibrate` (default 3).
+    /// Rounds at most of each `gmipc calibrate` (default 3; `--shipped-sizes` 4, `--quick` 1).
     #[arg(long, value_name = "N")]
     calibration_rounds: Option<usize>,
     /// Epsilon of each `gmipc calibrate`: a new step should be valid with probability at
-    /// least 1 - EPSILON (default 0.02; the mean missed fraction of V_t is also held at 0.008).
+    /// least 1 - EPSILON (default 0.02; `--shipped-sizes` 0.015, `--quick` 0.5; the mean missed
+    /// fraction of V_t is also held at 0.008).
     #[arg(long, value_name = "EPSILON")]
     calibration_epsilon: Option<f64>,
 }
 
 pub const SCENARIOS: [&str; 4] = ["chair", "sofa", "multi-sofa", "mixed"];
 
-/// The protocol's sizes (issue "Reproduce the paper"; sized so the full run fits an hour on
-/// two cores, docs/RESULTS.md has the measured time).
+/// The protocol's sizes (issue "Reproduce the paper"; docs/BENCHMARKS.md has the measured
+/// times of earlier recipes).
 struct Sizes {
     data_trials: usize,
     /// Epochs of the slot-head (GM-IPC) and attention-head (Ellip) models.
@@ -124,7 +127,7 @@ fn gm_ipc_flags(scenario: &str) -> (Vec<&'static str>, Vec<&'static str>, &'stat
 
 /// Every model of the tables. GM-IPC has the slot head (four clusters of two components); the
 /// Ellip baselines are the attention network with one or two components over everything seen,
-/// on the GM-IPC model's data.
+/// on their own scenario's data (multi-sofa's GM-IPC also learns from the sofa's).
 pub fn models() -> Vec<Recipe> {
     let mut v = Vec::new();
     for s in SCENARIOS {

@@ -2,7 +2,6 @@
 //! evaluation, Tables I-IV, figures) on a few trials, and a failing job stops it with a clear
 //! message naming its log.
 
-use std::path::PathBuf;
 use std::process::Command;
 
 use gmipc_eval::report::{ConfidenceReport, NavReport, ValidityReport, read};
@@ -10,10 +9,9 @@ use gmipc_eval::report::{ConfidenceReport, NavReport, ValidityReport, read};
 mod common;
 use common::gmipc;
 
-fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gmipc-reproduce-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// Removed when the test ends, pass or fail.
+fn scratch(tag: &str) -> shared_types::files::ScratchDir {
+    shared_types::files::ScratchDir::new(&format!("gmipc-reproduce-{tag}")).unwrap()
 }
 
 #[test]
@@ -43,7 +41,7 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
     };
     let ms = side("gm-ipc-multi-sofa");
     assert_eq!(ms["architecture"]["slot_above_floor"], true, "{ms}");
-    assert!(ms["trained_on"].as_str().unwrap().contains("sofa-dagger, "), "{ms}");
+    assert!(ms["trained_on"].as_str().unwrap().contains("/data/sofa-dagger"), "{ms}");
     assert_eq!(ms["options"]["own_obstacles"], true, "{ms}");
     assert_eq!(ms["serve_weight"], 0.05, "{ms}");
     let chair = side("gm-ipc-chair");
@@ -68,7 +66,6 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
         assert_eq!(&png[1..4], b"PNG");
     }
     assert!(stdout.contains("reproduce finished"), "{stdout}");
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -84,7 +81,6 @@ fn missing_models_are_named_before_any_job_starts() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--models") && err.contains("gm-ipc-chair"), "{err}");
     assert!(!out.join("logs").exists(), "nothing started");
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -100,5 +96,13 @@ fn bad_calibration_flags_are_named_before_any_job_starts() {
         assert!(err.contains(flag), "{err}");
         assert!(!out.join("logs").exists(), "nothing started");
     }
-    let _ = std::fs::remove_dir_all(&out);
+    // The shipped sizes train; they mean nothing with --models or --quick.
+    for other in [["--quick", ""], ["--models", "models"]] {
+        let mut args = vec!["reproduce", "--shipped-sizes", "--out", out.to_str().unwrap()];
+        args.extend(other.iter().filter(|a| !a.is_empty()));
+        let o = Command::new(gmipc()).args(&args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("--shipped-sizes"), "{args:?}");
+        assert!(!out.join("logs").exists(), "nothing started");
+    }
 }

@@ -11,6 +11,9 @@
 //! xx,xy,yy,weight` per component that FILE serves (file = its index among FILE..., covariance
 //! times its calibrated scale); `P,trial,step,x,y,obstacle` per kept V_t sample;
 //! `F,trial,step,area` the footprint area of V_t. Only steps with V_t samples are written.
+//! S rows are the clusters as the first FILE sees them (with or without the floor-only cells);
+//! a C row's slot is its own file's cluster index, so compare slots across files only when they
+//! cluster alike (none or all with `slot_above_floor`).
 
 mod dump;
 

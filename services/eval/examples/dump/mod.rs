@@ -1,4 +1,4 @@
-//! What the closed-loop dump examples (need_dump, set_dump) share: their arguments, the
+//! What the closed-loop dump examples (need_dump, set_dump, route_dump) share: their arguments, the
 //! provider, a stdout that a closed pipe ends quietly, and the loop over trials.
 
 use gmipc_eval::runner::{StepView, run_trial_with};
