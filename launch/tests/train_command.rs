@@ -8,9 +8,7 @@ fn gmipc(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn calibration_counts_the_components_the_configured_min_weight_serves() {
-    let dir = std::env::temp_dir().join(format!("gmipc-train-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = shared_types::files::ScratchDir::new("gmipc-train-test").unwrap();
     let data = dir.join("data");
     let o = gmipc(&["datagen", "--scenario", "chair", "--trials", "2", "--out", data.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -42,14 +40,11 @@ fn calibration_counts_the_components_the_configured_min_weight_serves() {
         assert_eq!(used, want.unwrap_or(default).max(serve), "{side}");
         std::fs::remove_file(&model).unwrap();
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_slot_shape_and_heights_model_says_so_in_its_sidecar_and_serves() {
-    let dir = std::env::temp_dir().join(format!("gmipc-train-shape-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = shared_types::files::ScratchDir::new("gmipc-train-shape").unwrap();
     let data = dir.join("data");
     let o = gmipc(&["datagen", "--scenario", "sofa", "--trials", "2", "--out", data.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -117,5 +112,4 @@ fn a_slot_shape_and_heights_model_says_so_in_its_sidecar_and_serves() {
     let v: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("validity.json")).unwrap()).unwrap();
     assert!(v["inclusion_all"].as_f64().is_some_and(|x| (0.0..=1.0).contains(&x)), "{v}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -5,19 +5,20 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use shared_types::files::ScratchDir;
+
 mod common;
 use common::gmipc;
 
-/// A copy of the shipped chair model in a scratch directory.
-fn chair_copy(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gmipc-calibrate-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+/// A copy of the shipped chair model in a scratch directory, removed when the test ends.
+fn chair_copy(tag: &str) -> (ScratchDir, PathBuf) {
+    let dir = ScratchDir::new(&format!("gmipc-calibrate-{tag}")).unwrap();
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/gm-ipc-chair");
     for ext in ["safetensors", "json"] {
         std::fs::copy(shipped.with_extension(ext), dir.join(format!("m.{ext}"))).unwrap();
     }
-    dir.join("m.safetensors")
+    let model = dir.join("m.safetensors");
+    (dir, model)
 }
 
 fn calibrate(model: &Path, extra: &[&str]) -> Output {
@@ -36,7 +37,7 @@ fn json(path: &Path) -> serde_json::Value {
 
 #[test]
 fn the_new_scale_goes_into_the_sidecar_and_nothing_else_changes() {
-    let model = chair_copy("write");
+    let (_dir, model) = chair_copy("write");
     let side = model.with_extension("json");
     let (weights, before) = (std::fs::read(&model).unwrap(), json(&side));
     let dry = calibrate(&model, &["--dry-run"]);
@@ -59,12 +60,11 @@ fn the_new_scale_goes_into_the_sidecar_and_nothing_else_changes() {
     }
     assert_eq!(std::fs::read(&model).unwrap(), weights, "the weights were rewritten");
     assert!(stdout.contains("covariance scale"), "{stdout}");
-    let _ = std::fs::remove_dir_all(model.parent().unwrap());
 }
 
 #[test]
 fn bad_arguments_are_input_errors_that_name_the_input() {
-    let model = chair_copy("bad");
+    let (_dir, model) = chair_copy("bad");
     let o = calibrate(&model, &["--rounds", "0"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--rounds"));
@@ -72,12 +72,11 @@ fn bad_arguments_are_input_errors_that_name_the_input() {
     let o = calibrate(&missing, &[]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("absent"), "{}", String::from_utf8_lossy(&o.stderr));
-    let _ = std::fs::remove_dir_all(model.parent().unwrap());
 }
 
 #[test]
 fn a_serve_weight_is_calibrated_on_a_copy_and_written_with_the_scale() {
-    let model = chair_copy("serve");
+    let (_dir, model) = chair_copy("serve");
     let side = model.with_extension("json");
     let (weights, before) = (std::fs::read(&model).unwrap(), json(&side));
     assert_ne!(before["serve_weight"].as_f64(), Some(0.1));
@@ -93,5 +92,4 @@ fn a_serve_weight_is_calibrated_on_a_copy_and_written_with_the_scale() {
     let bad = calibrate(&model, &["--serve-weight", "1.5"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--serve-weight"));
-    let _ = std::fs::remove_dir_all(model.parent().unwrap());
 }
