@@ -30,6 +30,9 @@ struct File {
 }
 
 fn main() {
+    // MODEL SCENARIO FIRST_SEED TRIALS are checked before any FILE is loaded.
+    let d = dump::Dump::from_first_four_args("route_dump");
+    let min_weight = d.config.ipc.min_weight;
     let files: Vec<String> = std::env::args().skip(5).collect();
     let device = burn::prelude::Device::flex();
     let files: Vec<File> = files
@@ -43,7 +46,7 @@ fn main() {
             File {
                 model,
                 scale: info.cov_scale,
-                least: info.serve_threshold(0.05),
+                least: info.serve_threshold(min_weight),
                 above_floor: info.architecture.slot_above_floor,
             }
         })
@@ -53,7 +56,6 @@ fn main() {
         std::process::exit(2);
     }
     let mut announced = std::collections::HashSet::new();
-    let d = dump::Dump::from_args_prefix("route_dump", 4);
     let scenario = d.scenario();
     d.run(|t, sim, s, emit| {
         if announced.insert(t) {
@@ -82,9 +84,10 @@ fn main() {
                 .members
                 .iter()
                 .map(|m| {
-                    let cs = 10.0 / g as f64;
-                    let (cx, cy) = (((m[0] + 5.0) / cs) as usize, ((m[1] + 5.0) / cs) as usize);
-                    code_height(seen[cy.min(g - 1) * g + cx.min(g - 1)]).unwrap_or(0.0)
+                    let grid = &s.map.grid;
+                    let cell = |v: f64, o: f32| (((v as f32 - o) / grid.cell_size) as usize).min(g - 1);
+                    let (cx, cy) = (cell(m[0], grid.origin[0]), cell(m[1], grid.origin[1]));
+                    code_height(seen[cy * g + cx]).unwrap_or(0.0)
                 })
                 .fold(0.0f32, f32::max);
             let [a0, a1, l0, l1] = sl.extent;

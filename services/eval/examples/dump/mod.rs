@@ -24,10 +24,11 @@ impl Dump {
         Self::parse(name, std::env::args().skip(1).collect())
     }
 
-    /// The first `n` (4) arguments only, for an example that reads more of its own after them.
+    /// `MODEL SCENARIO FIRST_SEED TRIALS` only, for an example that reads more arguments of its
+    /// own after them (no CONFIG: the default config).
     #[allow(dead_code)]
-    pub fn from_args_prefix(name: &str, n: usize) -> Dump {
-        Self::parse(name, std::env::args().skip(1).take(n).collect())
+    pub fn from_first_four_args(name: &str) -> Dump {
+        Self::parse(name, std::env::args().skip(1).take(4).collect())
     }
 
     #[allow(dead_code)]
