@@ -176,6 +176,6 @@ mod tests {
             assert!(c.contains(&format!("}} gmipc_{};", l.name)), "{}", l.name);
         }
         assert!(c.contains("#define GMIPC_OCCUPANCY_HEADER_TYPE_NAME \"gmipc::OccupancyHeader\""));
-        assert!(py.contains("(\"components\", Component * 8)"));
+        assert!(py.contains(&format!("(\"components\", Component * {})", crate::limits::K_MAX)));
     }
 }

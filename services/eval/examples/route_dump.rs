@@ -9,7 +9,8 @@
 //! `S,trial,step,slot,cx,cy,cells,along,lateral,
 //! in_view,tallest_m` per cluster (extents in the view frame, m); `C,trial,step,file,slot,mx,my,
 //! xx,xy,yy,weight` per component that FILE serves (file = its index among FILE..., covariance
-//! times its calibrated scale); `P,trial,step,x,y,obstacle` per kept V_t sample;
+//! times its calibrated scale); `P,trial,step,x,y,obstacle,seen` per kept V_t sample (seen: an occupied map cell within one
+//! cell of it);
 //! `F,trial,step,area` the footprint area of V_t. Only steps with V_t samples are written.
 //! S rows are the clusters as the first FILE sees them (with or without the floor-only cells);
 //! a C row's slot is its own file's cluster index, so compare slots across files only when they
@@ -27,6 +28,25 @@ struct File {
     scale: f64,
     least: f64,
     above_floor: bool,
+    /// `FILE@T`: the model sees the step under symmetry T of the square (0-7: T % 4 quarter
+    /// turns after a reflection in x when T >= 4), and its components are turned back.
+    symmetry: usize,
+}
+
+/// The linear map of symmetry `t` (row-major 2 x 2).
+fn symmetry_matrix(t: usize) -> [[f64; 2]; 2] {
+    let f = if t >= 4 { -1.0 } else { 1.0 };
+    let (c, s) = match t % 4 {
+        0 => (1.0, 0.0),
+        1 => (0.0, 1.0),
+        2 => (-1.0, 0.0),
+        _ => (0.0, -1.0),
+    };
+    [[c * f, -s], [s * f, c]]
+}
+
+fn apply(r: &[[f64; 2]; 2], v: [f64; 2]) -> [f64; 2] {
+    [r[0][0] * v[0] + r[0][1] * v[1], r[1][0] * v[0] + r[1][1] * v[1]]
 }
 
 fn main() {
@@ -37,7 +57,14 @@ fn main() {
     let device = burn::prelude::Device::flex();
     let files: Vec<File> = files
         .iter()
-        .map(|p| {
+        .map(|spec| {
+            let (p, symmetry) = match spec.rsplit_once('@') {
+                Some((p, t)) => (p, t.parse::<usize>().ok().filter(|t| *t < 8).unwrap_or_else(|| {
+                    eprintln!("route_dump: {spec}: the symmetry after @ is 0-7");
+                    std::process::exit(2)
+                })),
+                None => (spec.as_str(), 0),
+            };
             let (model, info) =
                 gmipc_ipc::persist::load(std::path::Path::new(p), &device).unwrap_or_else(|e| {
                     eprintln!("route_dump: {p}: {e}");
@@ -48,6 +75,7 @@ fn main() {
                 scale: info.cov_scale,
                 least: info.serve_threshold(min_weight),
                 above_floor: info.architecture.slot_above_floor,
+                symmetry,
             }
         })
         .collect();
@@ -102,10 +130,44 @@ fn main() {
                 sl.in_view
             ));
         }
+        let raw = gmipc_ipc::dataset::state_vector(&s.map.robot);
         for (f, file) in files.iter().enumerate() {
-            let m = file.model.infer(s.cells, g, &state, &device);
+            let r = symmetry_matrix(file.symmetry);
+            let m = if file.symmetry == 0 {
+                file.model.infer(s.cells, g, &state, &device)
+            } else {
+                let mut cells = vec![0u8; g * g];
+                let cs = 2.0 * shared_types::ARENA_HALF / g as f64;
+                for (c, &v) in s.cells.iter().enumerate().filter(|(_, v)| **v != 0) {
+                    let q = apply(&r, gmipc_ipc::slots::cell_centre(c, g));
+                    let (i, j) = (((q[0] + shared_types::ARENA_HALF) / cs) as usize, ((q[1] + shared_types::ARENA_HALF) / cs) as usize);
+                    cells[j.min(g - 1) * g + i.min(g - 1)] = v;
+                }
+                let t = |a: f32, b: f32| apply(&r, [a as f64, b as f64]).map(|v| v as f32);
+                let (p, v, goal) = (t(raw[0], raw[1]), t(raw[2], raw[3]), t(raw[4], raw[5]));
+                let h = t(raw[6].cos(), raw[6].sin());
+                let st = state_features(&[p[0], p[1], v[0], v[1], goal[0], goal[1], h[1].atan2(h[0])]);
+                file.model.infer(&cells, g, &st, &device)
+            };
             let v = |t: burn::prelude::Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
-            let (means, covs) = (v(m.means), v(m.covs));
+            let (mut means, mut covs) = (v(m.means), v(m.covs));
+            if file.symmetry != 0 {
+                // Back to the world: mean R^T m, covariance R^T S R.
+                let rt = [[r[0][0], r[1][0]], [r[0][1], r[1][1]]];
+                for k in 0..means.len() / 2 {
+                    let q = apply(&rt, [means[2 * k], means[2 * k + 1]]);
+                    means[2 * k..2 * k + 2].copy_from_slice(&q);
+                    let (a, b, d) = (covs[3 * k], covs[3 * k + 1], covs[3 * k + 2]);
+                    let sm = [[a, b], [b, d]];
+                    let mut o = [[0.0; 2]; 2];
+                    for x in 0..2 {
+                        for y in 0..2 {
+                            o[x][y] = (0..2).flat_map(|i| (0..2).map(move |j| (i, j))).map(|(i, j)| rt[x][i] * sm[i][j] * rt[y][j]).sum();
+                        }
+                    }
+                    covs[3 * k..3 * k + 3].copy_from_slice(&[o[0][0], o[0][1], o[1][1]]);
+                }
+            }
             let weights = m.weights.into_data().try_into_vec_as::<f64>().unwrap_or_default();
             for (k, &w) in weights.iter().enumerate() {
                 // An empty slot's components have weight ~0.
@@ -126,9 +188,20 @@ fn main() {
             }
         }
         let stride = s.truth_points.len().div_ceil(256).max(1);
+        let grid = &s.map.grid;
+        // Whether the map holds an occupied cell within one cell of the sample.
+        let seen_at = |x: f32, y: f32| {
+            let (i, j) = (((x - grid.origin[0]) / grid.cell_size) as i64, ((y - grid.origin[1]) / grid.cell_size) as i64);
+            (-1..=1).any(|dj| {
+                (-1..=1).any(|di| {
+                    let (a, b) = (i + di, j + dj);
+                    a >= 0 && b >= 0 && a < g as i64 && b < g as i64 && s.cells[b as usize * g + a as usize] != 0
+                })
+            })
+        };
         for &o in sim.visible() {
             for p in sim.truth().samples(o).iter().step_by(stride) {
-                emit(format_args!("P,{t},{},{},{},{o}", s.seq, p.x, p.y));
+                emit(format_args!("P,{t},{},{},{},{o},{}", s.seq, p.x, p.y, u8::from(seen_at(p.x, p.y))));
             }
         }
         emit(format_args!("F,{t},{},{}", s.seq, sim.truth().area(sim.visible())));

@@ -88,19 +88,20 @@ def calibrate(scores, miss_rows, eps=0.015, miss=0.008):
         else: lo = m
     return max(c1, np.exp(hi)), c1, np.exp(hi)
 
-cal = load(sys.argv[1]); ev = load(sys.argv[2])
-policies = sys.argv[3].split(',') if len(sys.argv) > 3 else ['mixed', 'truth', 'size0.8']
-for pol in policies:
-    rows = []; miss_rows = []
-    for st in cal:
-        nd = needs(st, route(st, pol))
-        if nd is None: continue
-        rows.append(np.sort(nd)[int(np.ceil(0.95 * len(nd))) - 1]); miss_rows.append(nd)
-    c, c1, c2 = calibrate(np.array(rows), miss_rows)
-    val = []; inc = []; ratios = []
-    for i, st in enumerate(ev):
-        comps = route(st, pol); nd = needs(st, comps)
-        if nd is None: val.append(False); inc.append(0.0); continue
-        fr = (nd <= c).mean(); inc.append(fr); val.append(fr >= 0.95)
-        if i % 3 == 0: ratios.append(area(comps, c) / st['foot'])
-    print(f"{pol:10s} scale x{c:.3f} (conf {c1:.3f} risk {c2:.3f})  valid {100*np.mean(val):.1f}%  incl {np.mean(inc):.4f}  area median {np.median(ratios):.2f} mean {np.mean(ratios):.2f}  steps {len(ev)}", flush=True)
+if __name__ == '__main__':
+    cal = load(sys.argv[1]); ev = load(sys.argv[2])
+    policies = sys.argv[3].split(',') if len(sys.argv) > 3 else ['mixed', 'truth', 'size0.8']
+    for pol in policies:
+        rows = []; miss_rows = []
+        for st in cal:
+            nd = needs(st, route(st, pol))
+            if nd is None: continue
+            rows.append(np.sort(nd)[int(np.ceil(0.95 * len(nd))) - 1]); miss_rows.append(nd)
+        c, c1, c2 = calibrate(np.array(rows), miss_rows)
+        val = []; inc = []; ratios = []
+        for i, st in enumerate(ev):
+            comps = route(st, pol); nd = needs(st, comps)
+            if nd is None: val.append(False); inc.append(0.0); continue
+            fr = (nd <= c).mean(); inc.append(fr); val.append(fr >= 0.95)
+            if i % 3 == 0: ratios.append(area(comps, c) / st['foot'])
+        print(f"{pol:10s} scale x{c:.3f} (conf {c1:.3f} risk {c2:.3f})  valid {100*np.mean(val):.1f}%  incl {np.mean(inc):.4f}  area median {np.median(ratios):.2f} mean {np.mean(ratios):.2f}  steps {len(ev)}", flush=True)
