@@ -59,10 +59,13 @@ fn main() {
         .iter()
         .map(|spec| {
             let (p, symmetry) = match spec.rsplit_once('@') {
-                Some((p, t)) => (p, t.parse::<usize>().ok().filter(|t| *t < 8).unwrap_or_else(|| {
-                    eprintln!("route_dump: {spec}: the symmetry after @ is 0-7");
-                    std::process::exit(2)
-                })),
+                Some((p, t)) => (
+                    p,
+                    t.parse::<usize>().ok().filter(|t| *t < 8).unwrap_or_else(|| {
+                        eprintln!("route_dump: {spec}: the symmetry after @ is 0-7");
+                        std::process::exit(2)
+                    }),
+                ),
                 None => (spec.as_str(), 0),
             };
             let (model, info) =
@@ -140,7 +143,10 @@ fn main() {
                 let cs = 2.0 * shared_types::ARENA_HALF / g as f64;
                 for (c, &v) in s.cells.iter().enumerate().filter(|(_, v)| **v != 0) {
                     let q = apply(&r, gmipc_ipc::slots::cell_centre(c, g));
-                    let (i, j) = (((q[0] + shared_types::ARENA_HALF) / cs) as usize, ((q[1] + shared_types::ARENA_HALF) / cs) as usize);
+                    let (i, j) = (
+                        ((q[0] + shared_types::ARENA_HALF) / cs) as usize,
+                        ((q[1] + shared_types::ARENA_HALF) / cs) as usize,
+                    );
                     cells[j.min(g - 1) * g + i.min(g - 1)] = v;
                 }
                 let t = |a: f32, b: f32| apply(&r, [a as f64, b as f64]).map(|v| v as f32);
@@ -162,7 +168,10 @@ fn main() {
                     let mut o = [[0.0; 2]; 2];
                     for x in 0..2 {
                         for y in 0..2 {
-                            o[x][y] = (0..2).flat_map(|i| (0..2).map(move |j| (i, j))).map(|(i, j)| rt[x][i] * sm[i][j] * rt[y][j]).sum();
+                            o[x][y] = (0..2)
+                                .flat_map(|i| (0..2).map(move |j| (i, j)))
+                                .map(|(i, j)| rt[x][i] * sm[i][j] * rt[y][j])
+                                .sum();
                         }
                     }
                     covs[3 * k..3 * k + 3].copy_from_slice(&[o[0][0], o[0][1], o[1][1]]);
@@ -191,11 +200,18 @@ fn main() {
         let grid = &s.map.grid;
         // Whether the map holds an occupied cell within one cell of the sample.
         let seen_at = |x: f32, y: f32| {
-            let (i, j) = (((x - grid.origin[0]) / grid.cell_size) as i64, ((y - grid.origin[1]) / grid.cell_size) as i64);
+            let (i, j) = (
+                ((x - grid.origin[0]) / grid.cell_size) as i64,
+                ((y - grid.origin[1]) / grid.cell_size) as i64,
+            );
             (-1..=1).any(|dj| {
                 (-1..=1).any(|di| {
                     let (a, b) = (i + di, j + dj);
-                    a >= 0 && b >= 0 && a < g as i64 && b < g as i64 && s.cells[b as usize * g + a as usize] != 0
+                    a >= 0
+                        && b >= 0
+                        && a < g as i64
+                        && b < g as i64
+                        && s.cells[b as usize * g + a as usize] != 0
                 })
             })
         };
