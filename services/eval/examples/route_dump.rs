@@ -12,8 +12,10 @@
 //! times its calibrated scale); `P,trial,step,x,y,obstacle,seen` per kept V_t sample (seen: an occupied map cell within one
 //! cell of it);
 //! `F,trial,step,area` the footprint area of V_t. Only steps with V_t samples are written.
-//! S rows are the clusters as the first FILE sees them (with or without the floor-only cells);
-//! a C row's slot is its own file's cluster index, so compare slots across files only when they
+//! A FILE written `FILE@T` is served under symmetry T of the arena (0-7: T % 4 quarter turns after
+//! a reflection in x when T >= 4) and its components turned back (test-time augmentation;
+//! `ensemble_score.py` combines files). S rows are the clusters as the first FILE sees them (with
+//! or without the floor-only cells); a C row's slot is its own file's cluster index, so compare slots across files only when they
 //! cluster alike (none or all with `slot_above_floor`).
 
 mod dump;
