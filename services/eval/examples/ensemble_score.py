@@ -10,28 +10,7 @@ python3 ensemble_score.py CAL.csv EVAL1.csv,EVAL2.csv [FILES:HOW,...]   e.g. "0:
 
 FILE@T in route_dump serves a file under symmetry T of the arena (test-time augmentation)."""
 import sys, collections, numpy as np
-from route_score import TAU, area, calibrate, needs
-
-
-def load(path):
-    slots = collections.defaultdict(dict); comps = collections.defaultdict(list)
-    pts = collections.defaultdict(list); foot = {}
-    for line in open(path):
-        r = line.rstrip().split(',')
-        t = r[0]
-        if t == 'S':
-            k = (int(r[1]), int(r[2])); slots[k][int(r[3])] = tuple(map(float, r[4:11]))
-        elif t == 'C':
-            k = (int(r[1]), int(r[2])); comps[k].append((int(r[3]), int(r[4]), *map(float, r[5:11])))
-        elif t == 'P':
-            k = (int(r[1]), int(r[2])); pts[k].append((float(r[3]), float(r[4]), int(r[5])))
-        elif t == 'F': foot[(int(r[1]), int(r[2]))] = float(r[3])
-    steps = []
-    for k in foot:
-        if k not in pts: continue
-        P = np.array(pts[k])
-        steps.append(dict(key=k, comps=comps.get(k, []), P=P[:, :2], foot=foot[k]))
-    return steps
+from route_score import TAU, area, calibrate, load, needs
 
 
 def combine(st, files, how, scales):
