@@ -6,17 +6,17 @@
 //! `cargo run --release -p gmipc-eval --example route_dump -- MODEL SCENARIO FIRST_SEED TRIALS FILE... > routes.csv`
 //!
 //! Rows: `O,trial,obstacle,kind` per obstacle; `R,trial,step,x,y,heading,vx,vy` the robot;
-//! `S,trial,step,slot,cx,cy,cells,along,lateral,
-//! in_view,tallest_m` per cluster (extents in the view frame, m); `C,trial,step,file,slot,mx,my,
-//! xx,xy,yy,weight` per component that FILE serves (file = its index among FILE..., covariance
-//! times its calibrated scale); `P,trial,step,x,y,obstacle,seen` per kept V_t sample (seen: an occupied map cell within one
-//! cell of it);
-//! `F,trial,step,area` the footprint area of V_t. Only steps with V_t samples are written.
-//! A FILE written `FILE@T` is served under symmetry T of the arena (0-7: T % 4 quarter turns after
-//! a reflection in x when T >= 4) and its components turned back (test-time augmentation;
-//! `ensemble_score.py` combines files). S rows are the clusters as the first FILE sees them (with
-//! or without the floor-only cells); a C row's slot is its own file's cluster index, so compare slots across files only when they
-//! cluster alike (none or all with `slot_above_floor`).
+//! `S,trial,step,slot,cx,cy,cells,along,lateral,in_view,tallest_m` per cluster (extents in the
+//! view frame, m); `C,trial,step,file,slot,mx,my,xx,xy,yy,weight` per component that FILE serves
+//! (file = its index among FILE..., covariance times its calibrated scale);
+//! `P,trial,step,x,y,obstacle,seen` per kept V_t sample (seen: an occupied map cell within one
+//! cell of it); `F,trial,step,area` the footprint area of V_t. Only steps with V_t samples are
+//! written. A FILE written `FILE@T` is served under symmetry T of the arena (0-7: T % 4 quarter
+//! turns after a reflection in x when T >= 4) and its components turned back (test-time
+//! augmentation; `ensemble_score.py` combines files). S rows are the clusters as the first FILE
+//! sees them (with or without the floor-only cells); a C row's slot is its own file's cluster
+//! index, so compare slots across files only when they cluster alike (none or all with
+//! `slot_above_floor`).
 
 mod dump;
 
