@@ -23,6 +23,7 @@ mod dump;
 use gmipc_ipc::model::{GmIpc, state_features};
 use gmipc_ipc::slot_net::{PER_SLOT, pose_of};
 use gmipc_ipc::slots::extract;
+use gmipc_ipc::train::{Transform, cell_index};
 use shared_types::heights::code_height;
 
 struct File {
@@ -32,23 +33,7 @@ struct File {
     above_floor: bool,
     /// `FILE@T`: the model sees the step under symmetry T of the square (0-7: T % 4 quarter
     /// turns after a reflection in x when T >= 4), and its components are turned back.
-    symmetry: usize,
-}
-
-/// The linear map of symmetry `t` (row-major 2 x 2).
-fn symmetry_matrix(t: usize) -> [[f64; 2]; 2] {
-    let f = if t >= 4 { -1.0 } else { 1.0 };
-    let (c, s) = match t % 4 {
-        0 => (1.0, 0.0),
-        1 => (0.0, 1.0),
-        2 => (-1.0, 0.0),
-        _ => (0.0, -1.0),
-    };
-    [[c * f, -s], [s * f, c]]
-}
-
-fn apply(r: &[[f64; 2]; 2], v: [f64; 2]) -> [f64; 2] {
-    [r[0][0] * v[0] + r[0][1] * v[1], r[1][0] * v[0] + r[1][1] * v[1]]
+    symmetry: u8,
 }
 
 fn main() {
@@ -63,7 +48,7 @@ fn main() {
             let (p, symmetry) = match spec.rsplit_once('@') {
                 Some((p, t)) => (
                     p,
-                    t.parse::<usize>().ok().filter(|t| *t < 8).unwrap_or_else(|| {
+                    t.parse::<u8>().ok().filter(|t| *t < 8).unwrap_or_else(|| {
                         eprintln!("route_dump: {spec}: the symmetry after @ is 0-7");
                         std::process::exit(2)
                     }),
@@ -137,46 +122,38 @@ fn main() {
         }
         let raw = gmipc_ipc::dataset::state_vector(&s.map.robot);
         for (f, file) in files.iter().enumerate() {
-            let r = symmetry_matrix(file.symmetry);
+            let tf = Transform::symmetry(file.symmetry);
             let m = if file.symmetry == 0 {
                 file.model.infer(s.cells, g, &state, &device)
             } else {
                 let mut cells = vec![0u8; g * g];
-                let cs = 2.0 * shared_types::ARENA_HALF / g as f64;
                 for (c, &v) in s.cells.iter().enumerate().filter(|(_, v)| **v != 0) {
-                    let q = apply(&r, gmipc_ipc::slots::cell_centre(c, g));
-                    let (i, j) = (
-                        ((q[0] + shared_types::ARENA_HALF) / cs) as usize,
-                        ((q[1] + shared_types::ARENA_HALF) / cs) as usize,
-                    );
-                    cells[j.min(g - 1) * g + i.min(g - 1)] = v;
+                    let centre = gmipc_ipc::slots::cell_centre(c, g).map(|x| x as f32);
+                    if let Some(d) = cell_index(tf.point(centre), g) {
+                        cells[d] = v;
+                    }
                 }
-                let t = |a: f32, b: f32| apply(&r, [a as f64, b as f64]).map(|v| v as f32);
-                let (p, v, goal) = (t(raw[0], raw[1]), t(raw[2], raw[3]), t(raw[4], raw[5]));
-                let h = t(raw[6].cos(), raw[6].sin());
-                let st = state_features(&[p[0], p[1], v[0], v[1], goal[0], goal[1], h[1].atan2(h[0])]);
+                let (p, v, goal) =
+                    (tf.point([raw[0], raw[1]]), tf.vector([raw[2], raw[3]]), tf.point([raw[4], raw[5]]));
+                let st = state_features(&[p[0], p[1], v[0], v[1], goal[0], goal[1], tf.heading(raw[6])]);
                 file.model.infer(&cells, g, &st, &device)
             };
             let v = |t: burn::prelude::Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
             let (mut means, mut covs) = (v(m.means), v(m.covs));
             if file.symmetry != 0 {
-                // Back to the world: mean R^T m, covariance R^T S R.
-                let rt = [[r[0][0], r[1][0]], [r[0][1], r[1][1]]];
+                // Back to the world: with R's columns the images of the unit vectors, mean
+                // R^T m and covariance R^T S R.
+                let ([a, c], [b, d]) =
+                    (tf.vector([1.0, 0.0]).map(f64::from), tf.vector([0.0, 1.0]).map(f64::from));
                 for k in 0..means.len() / 2 {
-                    let q = apply(&rt, [means[2 * k], means[2 * k + 1]]);
-                    means[2 * k..2 * k + 2].copy_from_slice(&q);
-                    let (a, b, d) = (covs[3 * k], covs[3 * k + 1], covs[3 * k + 2]);
-                    let sm = [[a, b], [b, d]];
-                    let mut o = [[0.0; 2]; 2];
-                    for x in 0..2 {
-                        for y in 0..2 {
-                            o[x][y] = (0..2)
-                                .flat_map(|i| (0..2).map(move |j| (i, j)))
-                                .map(|(i, j)| rt[x][i] * sm[i][j] * rt[y][j])
-                                .sum();
-                        }
-                    }
-                    covs[3 * k..3 * k + 3].copy_from_slice(&[o[0][0], o[0][1], o[1][1]]);
+                    let (x, y) = (means[2 * k], means[2 * k + 1]);
+                    means[2 * k..2 * k + 2].copy_from_slice(&[a * x + c * y, b * x + d * y]);
+                    let (sxx, sxy, syy) = (covs[3 * k], covs[3 * k + 1], covs[3 * k + 2]);
+                    covs[3 * k..3 * k + 3].copy_from_slice(&[
+                        a * a * sxx + 2.0 * a * c * sxy + c * c * syy,
+                        a * b * sxx + (a * d + b * c) * sxy + c * d * syy,
+                        b * b * sxx + 2.0 * b * d * sxy + d * d * syy,
+                    ]);
                 }
             }
             let weights = m.weights.into_data().try_into_vec_as::<f64>().unwrap_or_default();

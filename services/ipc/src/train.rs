@@ -134,9 +134,10 @@ pub struct Batch {
 }
 
 /// One of the 8 symmetries of the square (rotation by `rot` quarter turns after an optional
-/// reflection in x) followed by a shift in metres.
+/// reflection in x) followed by a shift in metres. Training augments with it; the route_dump
+/// example serves a model under it (test-time symmetry).
 #[derive(Clone, Copy)]
-struct Transform {
+pub struct Transform {
     flip: bool,
     rot: u8,
     shift: [f32; 2],
@@ -145,7 +146,12 @@ struct Transform {
 impl Transform {
     const IDENTITY: Transform = Transform { flip: false, rot: 0, shift: [0.0, 0.0] };
 
-    fn vector(&self, v: [f32; 2]) -> [f32; 2] {
+    /// Symmetry `t` of the 8 (t % 4 quarter turns, after a reflection when t >= 4), no shift.
+    pub fn symmetry(t: u8) -> Self {
+        Transform { flip: t >= 4, rot: t % 4, shift: [0.0, 0.0] }
+    }
+
+    pub fn vector(&self, v: [f32; 2]) -> [f32; 2] {
         let [mut x, y] = v;
         if self.flip {
             x = -x;
@@ -158,12 +164,12 @@ impl Transform {
         }
     }
 
-    fn point(&self, p: [f32; 2]) -> [f32; 2] {
+    pub fn point(&self, p: [f32; 2]) -> [f32; 2] {
         let q = self.vector(p);
         [q[0] + self.shift[0], q[1] + self.shift[1]]
     }
 
-    fn heading(&self, h: f32) -> f32 {
+    pub fn heading(&self, h: f32) -> f32 {
         let v = self.vector([h.cos(), h.sin()]);
         v[1].atan2(v[0])
     }
@@ -172,7 +178,7 @@ impl Transform {
 const HALF: f32 = shared_types::ARENA_HALF as f32;
 
 /// Cell index of a world point on the G x G grid over the arena, if inside.
-fn cell_index(p: [f32; 2], g: usize) -> Option<usize> {
+pub fn cell_index(p: [f32; 2], g: usize) -> Option<usize> {
     let cs = 2.0 * HALF / g as f32;
     let (i, j) = (((p[0] + HALF) / cs).floor(), ((p[1] + HALF) / cs).floor());
     (i >= 0.0 && j >= 0.0 && (i as usize) < g && (j as usize) < g).then(|| j as usize * g + i as usize)
