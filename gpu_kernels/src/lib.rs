@@ -9,3 +9,4 @@ pub mod union_area;
 
 pub use adapter::{AdapterKind, AdapterReport, Compute, ComputeError, policy_from_env};
 pub use raster::{AUTO_CPU_POINTS, rasterize_cpu};
+pub use union_area::AUTO_CPU_SAMPLES;

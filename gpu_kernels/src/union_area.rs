@@ -10,7 +10,9 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::adapter::{Compute, ComputeError};
+use shared_types::config::ComputePolicy;
+
+use crate::adapter::{AdapterKind, Compute, ComputeError};
 use crate::gpu::{Gpu, read_back};
 
 const WORKGROUP: u32 = 256;
@@ -148,13 +150,19 @@ pub fn sample(lo: [f32; 2], size: [f32; 2], seed: u32, i: u32) -> [f32; 2] {
     [lo[0] + u[0] * size[0], lo[1] + u[1] * size[1]]
 }
 
-fn classify(q: &AreaQuery<'_>, p: [f32; 2]) -> [bool; 2] {
+/// A rectangle with the cosine and sine of its yaw, as the shader gets it.
+type Turned = (AreaRect, f32, f32);
+
+fn turned(rects: &[AreaRect]) -> Vec<Turned> {
+    rects.iter().map(|r| (*r, r.yaw.cos(), r.yaw.sin())).collect()
+}
+
+fn classify(q: &AreaQuery<'_>, rects: &[Turned], p: [f32; 2]) -> [bool; 2] {
     let u = q.ellipses.iter().any(|e| {
         let (dx, dy) = (p[0] - e.mean[0], p[1] - e.mean[1]);
         e.precision[0] * dx * dx + 2.0 * e.precision[1] * dx * dy + e.precision[2] * dy * dy <= q.tau
     });
-    let f = q.rects.iter().any(|r| {
-        let (c, s) = (r.yaw.cos(), r.yaw.sin());
+    let f = rects.iter().any(|&(r, c, s)| {
         let (dx, dy) = (p[0] - r.centre[0], p[1] - r.centre[1]);
         (c * dx + s * dy).abs() <= r.half[0] && (c * dy - s * dx).abs() <= r.half[1]
     });
@@ -166,10 +174,10 @@ fn size(q: &AreaQuery<'_>) -> [f32; 2] {
 }
 
 fn count_range(q: &AreaQuery<'_>, range: std::ops::Range<u32>) -> [u32; 3] {
-    let sz = size(q);
+    let (sz, rects) = (size(q), turned(q.rects));
     let mut n = [0u32; 3];
     for i in range {
-        let [u, f] = classify(q, sample(q.lo, sz, q.seed, i));
+        let [u, f] = classify(q, &rects, sample(q.lo, sz, q.seed, i));
         n[0] += u as u32;
         n[1] += f as u32;
         n[2] += (u && f) as u32;
@@ -355,14 +363,27 @@ fn union_area_gpu(gpu: &mut Gpu, q: &AreaQuery<'_>) -> Result<AreaEstimate, Comp
     Ok(estimate(q, [word(0), word(1), word(2)]))
 }
 
+/// Under the `auto` policy on a software adapter, queries of fewer samples than this are
+/// counted by the CPU reference on one thread: llvmpipe runs the shader on the same cores with
+/// a dispatch and read-back on top, and a validity evaluation's many per-step queries (2^18
+/// samples each) cost it 2.7 times the CPU time of the reference for the same counts
+/// (docs/BENCHMARKS.md, session 23). A hardware GPU, the explicit `gpu` and `software` policies
+/// and larger queries always run the kernel.
+pub const AUTO_CPU_SAMPLES: u32 = 1 << 20;
+
 impl Compute {
     /// Monte Carlo areas of a query on the adapter this context uses (the CPU reference on
-    /// one thread when it has none).
+    /// one thread when it has none, and for small queries under `auto` on a software adapter:
+    /// AUTO_CPU_SAMPLES).
     pub fn union_area(&mut self, q: &AreaQuery<'_>) -> Result<AreaEstimate, ComputeError> {
         check(q)?;
+        let report = self.report();
+        let small = report.policy == ComputePolicy::Auto
+            && report.kind == AdapterKind::Software
+            && q.samples < AUTO_CPU_SAMPLES;
         match self.gpu.as_mut() {
-            Some(gpu) => union_area_gpu(gpu, q),
-            None => union_area_cpu(q, 1),
+            Some(gpu) if !small => union_area_gpu(gpu, q),
+            _ => union_area_cpu(q, 1),
         }
     }
 }

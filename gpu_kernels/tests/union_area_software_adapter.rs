@@ -68,3 +68,26 @@ fn nothing_to_count_gives_zero_areas() {
     assert_eq!(a.counts, [0, 0, 0]);
     assert_eq!(a.precision(), 0.0);
 }
+
+#[test]
+fn auto_counts_small_queries_on_the_cpu_and_large_ones_on_the_adapter_alike() {
+    // On a machine with a software adapter only (as in CI), auto picks it; either side of the
+    // threshold must give the CPU reference's counts (exactly below it, within rounding above).
+    let mut auto = Compute::new(ComputePolicy::Auto).unwrap();
+    let ellipses = seven();
+    let tau = 5.991_465;
+    let (lo, hi) = AreaQuery::bounds(&ellipses, tau, &[]);
+    let n = gpu_kernels::AUTO_CPU_SAMPLES;
+    for samples in [n - 1, n, 2 * n] {
+        let q = AreaQuery { ellipses: &ellipses, tau, rects: &[], samples, seed: 3, lo, hi };
+        let (cpu, got) = (union_area_cpu(&q, 1).unwrap(), auto.union_area(&q).unwrap());
+        let diff = (cpu.counts[0] as i64 - got.counts[0] as i64).unsigned_abs();
+        let exact = samples < n && auto.kind() == AdapterKind::Software;
+        assert!(
+            if exact { diff == 0 } else { diff <= 4 + samples as u64 / 250_000 },
+            "{samples} samples: cpu {:?}, auto {:?}",
+            cpu.counts,
+            got.counts
+        );
+    }
+}

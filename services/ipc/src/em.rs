@@ -25,9 +25,28 @@ pub fn mahalanobis2(g: &Gaussian, p: [f64; 2]) -> f64 {
     inv[0] * dx * dx + 2.0 * inv[1] * dx * dy + inv[2] * dy * dy
 }
 
-fn log_density(g: &Gaussian, p: [f64; 2]) -> f64 {
-    let (_, det) = inv_det(g.cov);
-    -0.5 * mahalanobis2(g, p) - 0.5 * det.ln() - std::f64::consts::TAU.ln()
+/// What a component's log weight plus log density needs, computed once per EM iteration
+/// instead of once per point (the same arithmetic in the same order, so the same bits).
+struct LogTerms {
+    mean: [f64; 2],
+    inv: [f64; 3],
+    log_weight: f64,
+    half_log_det: f64,
+}
+
+impl LogTerms {
+    fn of(g: &Gaussian) -> Self {
+        let (inv, det) = inv_det(g.cov);
+        Self { mean: g.mean, inv, log_weight: g.weight.ln(), half_log_det: 0.5 * det.ln() }
+    }
+
+    /// ln(weight) + ln N(p; mean, cov).
+    #[inline]
+    fn log_weighted(&self, p: [f64; 2]) -> f64 {
+        let (dx, dy) = (p[0] - self.mean[0], p[1] - self.mean[1]);
+        let m = self.inv[0] * dx * dx + 2.0 * self.inv[1] * dx * dy + self.inv[2] * dy * dy;
+        self.log_weight + (-0.5 * m - self.half_log_det - std::f64::consts::TAU.ln())
+    }
 }
 
 /// Fits `k` components to `points` (k is reduced when there are too few points). `ridge` is
@@ -68,15 +87,19 @@ pub fn fit(points: &[[f64; 2]], k: usize, ridge: f64, iterations: usize) -> Vec<
     for _ in 0..iterations {
         // E step, in log space.
         let mut loglik = 0.0;
+        let terms: Vec<LogTerms> = comps.iter().map(LogTerms::of).collect();
         for (i, &p) in points.iter().enumerate() {
             let r = &mut resp[i * k..(i + 1) * k];
-            for (j, g) in comps.iter().enumerate() {
-                r[j] = g.weight.ln() + log_density(g, p);
+            for (j, t) in terms.iter().enumerate() {
+                r[j] = t.log_weighted(p);
             }
             let m = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let s: f64 = r.iter().map(|v| (v - m).exp()).sum();
             for v in r.iter_mut() {
-                *v = (*v - m).exp() / s;
+                *v = (*v - m).exp();
+            }
+            let s: f64 = r.iter().sum();
+            for v in r.iter_mut() {
+                *v /= s;
             }
             loglik += m + s.ln();
         }
@@ -108,14 +131,13 @@ pub fn fit(points: &[[f64; 2]], k: usize, ridge: f64, iterations: usize) -> Vec<
         }
         last = loglik;
     }
+    let terms: Vec<LogTerms> = comps.iter().map(LogTerms::of).collect();
+    let mut logs = vec![0.0; k];
     for (i, p) in points.iter().enumerate() {
-        let j = (0..k)
-            .max_by(|&a, &b| {
-                let la = comps[a].weight.ln() + log_density(&comps[a], *p);
-                let lb = comps[b].weight.ln() + log_density(&comps[b], *p);
-                la.total_cmp(&lb).then(b.cmp(&a))
-            })
-            .unwrap();
+        for (l, t) in logs.iter_mut().zip(&terms) {
+            *l = t.log_weighted(*p);
+        }
+        let j = (0..k).max_by(|&a, &b| logs[a].total_cmp(&logs[b]).then(b.cmp(&a))).unwrap();
         resp[i * k] = j as f64;
         comps[j].support += 1;
     }
