@@ -365,9 +365,9 @@ fn union_area_gpu(gpu: &mut Gpu, q: &AreaQuery<'_>) -> Result<AreaEstimate, Comp
 
 /// Under the `auto` policy on a software adapter, queries of fewer samples than this are
 /// counted by the CPU reference on one thread: llvmpipe runs the shader on the same cores with
-/// a dispatch and read-back on top, and a validity evaluation's many per-step queries (2^18
-/// samples each) cost it 2.7 times the CPU time of the reference for the same counts
-/// (docs/BENCHMARKS.md, session 23). A hardware GPU, the explicit `gpu` and `software` policies
+/// a dispatch and read-back on top: with the kernel for every query (2^18 samples per step),
+/// a validity evaluation takes 2.3 times the CPU time, for the same counts (docs/BENCHMARKS.md,
+/// session 23). A hardware GPU, the explicit `gpu` and `software` policies
 /// and larger queries always run the kernel.
 pub const AUTO_CPU_SAMPLES: u32 = 1 << 20;
 

@@ -6,6 +6,7 @@ mod eval_cmd;
 mod info;
 mod learn;
 mod reproduce;
+mod resume;
 mod run;
 mod scene_cmd;
 mod tables;

@@ -10,6 +10,7 @@ use std::time::Instant;
 use gmipc_eval::datagen::EVALUATION_BASE;
 
 use crate::Failure;
+use crate::resume::Done;
 use crate::tables;
 
 #[derive(clap::Args)]
@@ -20,7 +21,7 @@ pub struct Args {
     /// About the sizes the shipped models/ were made with: 150 oracle-driven and 150 DAgger
     /// trials per scenario, Ellip baselines 12 epochs, calibration 160 closed-loop trials x 4
     /// rounds at epsilon 0.015 (several hours on two cores, not timed). The default is the same
-    /// recipe at 60 + 60 trials and 40 x 3 calibration trials at 0.02.
+    /// recipe at 60 + 60 trials and 160 x 3 calibration trials at 0.02.
     #[arg(long, conflicts_with_all = ["quick", "models"])]
     shipped_sizes: bool,
     /// Output directory: data/, models/, eval/, logs/, tables/, figures/.
@@ -33,7 +34,7 @@ pub struct Args {
     /// Jobs run at once.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
-    /// Closed-loop trials per round of each model's `gmipc calibrate` (default 40;
+    /// Closed-loop trials per round of each model's `gmipc calibrate` (default and
     /// `--shipped-sizes` 160, `--quick` 2).
     #[arg(long, value_name = "N")]
     calibration_trials: Option<usize>,
@@ -45,6 +46,24 @@ pub struct Args {
     /// fraction of V_t is also held at 0.008).
     #[arg(long, value_name = "EPSILON")]
     calibration_epsilon: Option<f64>,
+    /// Go on with a run in --out that stopped (a failed job, a killed shell): the jobs it
+    /// finished (logs/done.txt) are not run again. Refused when --out was made with other
+    /// flags.
+    #[arg(long)]
+    resume: bool,
+}
+
+/// What a run's jobs depend on: `--resume` goes on only with the same.
+fn signature(a: &Args) -> String {
+    format!(
+        "gmipc reproduce{}{}{}{}{}{}",
+        if a.quick { " --quick" } else { "" },
+        if a.shipped_sizes { " --shipped-sizes" } else { "" },
+        a.models.as_ref().map(|m| format!(" --models {}", m.display())).unwrap_or_default(),
+        a.calibration_trials.map(|n| format!(" --calibration-trials {n}")).unwrap_or_default(),
+        a.calibration_rounds.map(|n| format!(" --calibration-rounds {n}")).unwrap_or_default(),
+        a.calibration_epsilon.map(|e| format!(" --calibration-epsilon {e}")).unwrap_or_default(),
+    )
 }
 
 pub const SCENARIOS: [&str; 4] = ["chair", "sofa", "multi-sofa", "mixed"];
@@ -69,7 +88,9 @@ const FULL: Sizes = Sizes {
     attention_epochs: 6,
     validity_trials: 20,
     nav_trials: 50,
-    calibration: (40, 3, 0.02, 0.008),
+    // 160 trials: on 40 a few hard trials set the scale, 17-29 % above the 160-trial one
+    // (docs/RESULTS.md, sessions 21-23).
+    calibration: (160, 3, 0.02, 0.008),
 };
 const SHIPPED: Sizes = Sizes {
     data_trials: 150,
@@ -402,17 +423,33 @@ pub fn run(a: Args) -> Result<(), Failure> {
         }
     }
     let logs = a.out.join("logs");
+    // Refused before anything is created or rewritten.
+    let resumed = if a.resume { Some(Done::open(&logs, &signature(&a), true)?) } else { None };
     for d in [&logs, &models_dir] {
         std::fs::create_dir_all(d)
             .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", d.display())))?;
     }
+    let (record, finished) = match resumed {
+        Some(r) => r,
+        None => Done::open(&logs, &signature(&a), false)?,
+    };
     let exe =
         std::env::current_exe().map_err(|e| Failure::runtime(format!("cannot find this program: {e}")))?;
     let mut pending = plan(&a, sizes, &models_dir);
     let total = pending.len();
     let (mut done, mut running): (Vec<String>, Vec<(String, Child, Instant)>) = (Vec::new(), Vec::new());
+    pending.retain(|j| {
+        let skip = finished.contains(&j.name);
+        if skip {
+            done.push(j.name.clone());
+        }
+        !skip
+    });
     let start = Instant::now();
     println!("reproduce: {total} jobs, {} at a time; logs in {}", a.jobs.max(1), logs.display());
+    if a.resume {
+        println!("reproduce: --resume: {} of them finished before, {} to run", done.len(), pending.len());
+    }
     while !pending.is_empty() || !running.is_empty() {
         while running.len() < a.jobs.max(1) {
             let Some(i) = pending.iter().position(|j| j.after.iter().all(|d| done.contains(d))) else {
@@ -438,6 +475,9 @@ pub fn run(a: Args) -> Result<(), Failure> {
                             logs.display(),
                             name.replace(' ', "-")
                         )));
+                    }
+                    if let Err(e) = record.add(&name) {
+                        eprintln!("warning: {e}; --resume would run {name:?} again");
                     }
                     done.push(name.clone());
                     println!(

@@ -66,6 +66,37 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
         assert_eq!(&png[1..4], b"PNG");
     }
     assert!(stdout.contains("reproduce finished"), "{stdout}");
+    // --resume runs only what did not finish: here nothing, and the tables are written again.
+    let table = out.join("tables/table1_validity.md");
+    std::fs::remove_file(&table).unwrap();
+    let again = |extra: &[&str]| {
+        let mut args = vec!["reproduce", "--quick", "--resume", "--out", out.to_str().unwrap()];
+        args.extend(extra);
+        Command::new(gmipc()).args(&args).output().unwrap()
+    };
+    let o = again(&["--calibration-trials", "1"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("finished before, 0 to run"), "{stdout}");
+    assert!(table.is_file());
+    // Other flags than the run's own are refused, naming both.
+    let o = again(&[]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--calibration-trials 1") && err.contains("--resume"), "{err}");
+}
+
+#[test]
+fn resume_without_an_earlier_run_is_refused() {
+    let out = scratch("noresume");
+    let o = Command::new(gmipc())
+        .args(["reproduce", "--quick", "--resume", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("done.txt") && err.contains("nothing to go on with"), "{err}");
+    assert!(!out.join("logs").exists(), "nothing created");
 }
 
 #[test]

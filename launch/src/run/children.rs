@@ -27,7 +27,20 @@ impl Stage {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| format!("cannot start stage {name} ({}): {e}", program.display()))?;
+            .map_err(|e| {
+                let bare = program.components().count() == 1;
+                let beside = std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_owned));
+                match beside.filter(|_| bare && e.kind() == std::io::ErrorKind::NotFound) {
+                    // A bare name was looked for beside gmipc, then on PATH (pipeline::resolve).
+                    Some(dir) => format!(
+                        "cannot start stage {name}: {} is neither beside this gmipc (in {}) nor on PATH; \
+                         build it (cargo build --release) or give its path in launch/pipeline.toml",
+                        program.display(),
+                        dir.display()
+                    ),
+                    None => format!("cannot start stage {name} ({}): {e}", program.display()),
+                }
+            })?;
         let (tx, stdout) = channel();
         let out = child.stdout.take().expect("piped");
         std::thread::spawn(move || {
