@@ -86,17 +86,19 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
     assert!(err.contains("--calibration-trials 1") && err.contains("--resume"), "{err}");
 }
 
+/// `gmipc reproduce ARGS --out OUT` refused as bad input before any job starts: its stderr.
+fn refused(out: &std::path::Path, args: &[&str]) -> String {
+    let o = Command::new(gmipc()).arg("reproduce").args(args).arg("--out").arg(out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{args:?}");
+    assert!(!out.join("logs").exists(), "{args:?}: nothing started");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
 #[test]
 fn resume_without_an_earlier_run_is_refused() {
     let out = scratch("noresume");
-    let o = Command::new(gmipc())
-        .args(["reproduce", "--quick", "--resume", "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = refused(&out, &["--quick", "--resume"]);
     assert!(err.contains("done.txt") && err.contains("nothing to go on with"), "{err}");
-    assert!(!out.join("logs").exists(), "nothing created");
 }
 
 #[test]
@@ -104,36 +106,20 @@ fn missing_models_are_named_before_any_job_starts() {
     let out = scratch("nomodels");
     let empty = out.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let o = Command::new(gmipc())
-        .args(["reproduce", "--models", empty.to_str().unwrap(), "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = refused(&out, &["--models", empty.to_str().unwrap()]);
     assert!(err.contains("--models") && err.contains("gm-ipc-chair"), "{err}");
-    assert!(!out.join("logs").exists(), "nothing started");
 }
 
 #[test]
 fn bad_calibration_flags_are_named_before_any_job_starts() {
     let out = scratch("badcal");
     for (flag, value) in [("--calibration-trials", "0"), ("--calibration-epsilon", "1.5")] {
-        let o = Command::new(gmipc())
-            .args(["reproduce", "--quick", flag, value, "--out", out.to_str().unwrap()])
-            .output()
-            .unwrap();
-        assert_eq!(o.status.code(), Some(2), "{flag} {value}");
-        let err = String::from_utf8_lossy(&o.stderr);
+        let err = refused(&out, &["--quick", flag, value]);
         assert!(err.contains(flag), "{err}");
-        assert!(!out.join("logs").exists(), "nothing started");
     }
     // The shipped sizes train; they mean nothing with --models or --quick.
-    for other in [["--quick", ""], ["--models", "models"]] {
-        let mut args = vec!["reproduce", "--shipped-sizes", "--out", out.to_str().unwrap()];
-        args.extend(other.iter().filter(|a| !a.is_empty()));
-        let o = Command::new(gmipc()).args(&args).output().unwrap();
-        assert_eq!(o.status.code(), Some(2), "{args:?}");
-        assert!(String::from_utf8_lossy(&o.stderr).contains("--shipped-sizes"), "{args:?}");
-        assert!(!out.join("logs").exists(), "nothing started");
+    for other in [&["--quick"][..], &["--models", "models"]] {
+        let err = refused(&out, &[&["--shipped-sizes"][..], other].concat());
+        assert!(err.contains("--shipped-sizes"), "{other:?}: {err}");
     }
 }
