@@ -21,7 +21,7 @@ pub struct Args {
     /// About the sizes the shipped models/ were made with: 150 oracle-driven and 150 DAgger
     /// trials per scenario, Ellip baselines 12 epochs, calibration 160 closed-loop trials x 4
     /// rounds at epsilon 0.015 (several hours on two cores, not timed). The default is the same
-    /// recipe at 60 + 60 trials and 160 x 3 calibration trials at 0.02.
+    /// recipe at 60 + 60 trials (mixed 100 + 100) and 160 x 3 calibration trials at 0.02.
     #[arg(long, conflicts_with_all = ["quick", "models"])]
     shipped_sizes: bool,
     /// Output directory: data/, models/, eval/, logs/, tables/, figures/.
@@ -72,6 +72,9 @@ pub const SCENARIOS: [&str; 4] = ["chair", "sofa", "multi-sofa", "mixed"];
 /// times of earlier recipes).
 struct Sizes {
     data_trials: usize,
+    /// Mixed's own: its 60 + 60-trial file fell under the validity bar (docs/RESULTS.md,
+    /// session 23: 95.3 % valid steps; 100 + 100 trials 97.2-97.5 %).
+    mixed_data_trials: usize,
     /// Epochs of the slot-head (GM-IPC) and attention-head (Ellip) models.
     epochs: usize,
     attention_epochs: usize,
@@ -82,8 +85,16 @@ struct Sizes {
     calibration: (usize, usize, f64, f64),
 }
 
+impl Sizes {
+    /// Oracle-driven (and as many DAgger) trials of scenario `s`'s data.
+    fn trials_of(&self, s: &str) -> usize {
+        if s == "mixed" { self.mixed_data_trials } else { self.data_trials }
+    }
+}
+
 const FULL: Sizes = Sizes {
     data_trials: 60,
+    mixed_data_trials: 100,
     epochs: 30,
     attention_epochs: 6,
     validity_trials: 20,
@@ -94,6 +105,7 @@ const FULL: Sizes = Sizes {
 };
 const SHIPPED: Sizes = Sizes {
     data_trials: 150,
+    mixed_data_trials: 150,
     epochs: 30,
     attention_epochs: 12,
     validity_trials: 20,
@@ -103,6 +115,7 @@ const SHIPPED: Sizes = Sizes {
 // Two trials of a one-epoch model: epsilon 0.5 so that the chain runs, not a calibration.
 const QUICK: Sizes = Sizes {
     data_trials: 2,
+    mixed_data_trials: 2,
     epochs: 1,
     attention_epochs: 1,
     validity_trials: 1,
@@ -213,7 +226,7 @@ fn data_jobs(a: &Args, sizes: &Sizes, out: &str) -> Vec<Job> {
     let mut jobs = Vec::new();
     for s in SCENARIOS {
         let data = format!("{out}/data/{s}");
-        let n = sizes.data_trials.to_string();
+        let n = sizes.trials_of(s).to_string();
         jobs.push(job(
             format!("datagen {s}"),
             &["datagen", "--scenario", s, "--trials", &n, "--out", &data, "--force"],
@@ -225,7 +238,7 @@ fn data_jobs(a: &Args, sizes: &Sizes, out: &str) -> Vec<Job> {
     // drives into (closed loop they differ from the oracle's: docs/RESULTS.md, session 5).
     for s in SCENARIOS {
         let (data, n, e) =
-            (format!("{out}/data/{s}"), sizes.data_trials.to_string(), sizes.epochs.to_string());
+            (format!("{out}/data/{s}"), sizes.trials_of(s).to_string(), sizes.epochs.to_string());
         let driver = format!("{out}/dagger/gm-ipc-{s}-round0.safetensors");
         let k = GM_IPC_K.to_string();
         let mut args = vec!["train", "--data", &data, "--components", &k, "--epochs", &e, "--out", &driver];
