@@ -319,10 +319,9 @@ fn union_area_gpu(gpu: &mut Gpu, q: &AreaQuery<'_>) -> Result<AreaEstimate, Comp
         .iter()
         .map(|e| [e.mean[0], e.mean[1], e.precision[0], e.precision[1], e.precision[2], 0.0, 0.0, 0.0])
         .collect();
-    let rects: Vec<[f32; 8]> = q
-        .rects
-        .iter()
-        .map(|r| [r.centre[0], r.centre[1], r.half[0], r.half[1], r.yaw.cos(), r.yaw.sin(), 0.0, 0.0])
+    let rects: Vec<[f32; 8]> = turned(q.rects)
+        .into_iter()
+        .map(|(r, c, s)| [r.centre[0], r.centre[1], r.half[0], r.half[1], c, s, 0.0, 0.0])
         .collect();
     queue.write_buffer(&area.params, 0, bytemuck::bytes_of(&params));
     if !ell.is_empty() {
