@@ -10,6 +10,7 @@ use gmipc_eval::runner::Trial;
 use gmipc_eval::write::write_json;
 use gmipc_ipc::ProviderKind;
 use gmipc_sim::Scenario;
+use gmipc_sim::record::TrialResult;
 use gpu_kernels::Compute;
 use shared_types::config::GammaMode;
 
@@ -152,8 +153,9 @@ pub fn run(e: Eval) -> Result<(), Failure> {
         _ => {
             let n = evaluate::nav(&spec, progress(a.trials)).map_err(Failure::runtime)?;
             eprintln!();
-            println!("{}", nav_line(&n));
-            save(&a.out, "nav.json", &n)?
+            write_nav_trials(&a.out, &n.rows)?;
+            println!("{}", nav_line(&n.report));
+            save(&a.out, "nav.json", &n.report)?
         }
     };
     println!("wrote {}", written.display());
@@ -162,17 +164,49 @@ pub fn run(e: Eval) -> Result<(), Failure> {
 
 /// validity_steps.csv: the sampled steps of the all-steps area figures.
 fn write_area_steps(out: &std::path::Path, rows: &[[f64; 7]]) -> Result<(), Failure> {
-    let path = out.join("validity_steps.csv");
-    let mut csv = evaluate::STEP_COLUMNS.join(",") + "\n";
-    for r in rows {
-        let cells: Vec<String> = r.iter().map(|x| format!("{x}")).collect();
-        csv.push_str(&(cells.join(",") + "\n"));
+    let lines = rows.iter().map(|r| r.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(","));
+    write_csv(
+        out,
+        "validity_steps.csv",
+        &evaluate::STEP_COLUMNS,
+        lines,
+        "the sampled steps of the all-steps area figures",
+    )
+}
+
+/// nav_trials.csv: one row per trial, so that a low mean can be traced to its trials.
+fn write_nav_trials(out: &std::path::Path, rows: &[TrialResult]) -> Result<(), Failure> {
+    let lines = rows.iter().map(|r| {
+        format!(
+            "{},{},{},{},{},{}",
+            r.seed,
+            r.status,
+            r.steps,
+            r.path_length_m,
+            r.path_efficiency.unwrap_or(f64::NAN),
+            r.fallback_steps
+        )
+    });
+    write_csv(out, "nav_trials.csv", &evaluate::NAV_COLUMNS, lines, "one row per trial")
+}
+
+fn write_csv(
+    out: &std::path::Path,
+    name: &str,
+    columns: &[&str],
+    lines: impl Iterator<Item = String>,
+    what: &str,
+) -> Result<(), Failure> {
+    let path = out.join(name);
+    let mut csv = columns.join(",") + "\n";
+    for l in lines {
+        csv.push_str(&(l + "\n"));
     }
     std::fs::create_dir_all(out)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", out.display())))?;
     gmipc_eval::write::atomic_write(&path, csv.as_bytes())
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
-    println!("wrote {} (the sampled steps of the all-steps area figures)", path.display());
+    println!("wrote {} ({what})", path.display());
     Ok(())
 }
 

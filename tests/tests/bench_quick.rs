@@ -14,8 +14,8 @@ use common::gmipc;
 /// Runs `gmipc bench NAME --quick`, checks its PNG and reads its JSON into the bench's struct
 /// (a key renamed or mistyped fails here).
 fn quick<T: DeserializeOwned>(bench: &str, extra: &[&str]) -> T {
-    let out = std::env::temp_dir().join(format!("gmipc-bench-{bench}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    // Removed when it goes out of scope, pass or fail.
+    let out = shared_types::files::ScratchDir::new(&format!("gmipc-bench-{bench}")).unwrap();
     let o = Command::new(gmipc())
         .args(["bench", bench, "--quick", "--out", out.to_str().unwrap()])
         .args(extra)
@@ -27,9 +27,7 @@ fn quick<T: DeserializeOwned>(bench: &str, extra: &[&str]) -> T {
     let path = out.join(format!("{bench}.json"));
     let head: serde_json::Value = read(&path).unwrap();
     assert_eq!((&head["bench"], &head["quick"]), (&serde_json::json!(bench), &serde_json::json!(true)));
-    let doc = read(&path).unwrap_or_else(|e| panic!("{e}"));
-    let _ = std::fs::remove_dir_all(&out);
-    doc
+    read(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn ordered(q: &Quantiles) -> bool {

@@ -53,8 +53,7 @@ for c in g.ALL:
 
 #[test]
 fn the_c_header_compiles_as_c_and_cpp_with_its_layout_asserts() {
-    let dir = std::env::temp_dir().join(format!("gmipc-mirrors-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = shared_types::files::ScratchDir::new("gmipc-mirrors").unwrap();
     let src = dir.join("use.c");
     std::fs::write(
         &src,
@@ -80,5 +79,4 @@ fn the_c_header_compiles_as_c_and_cpp_with_its_layout_asserts() {
         let want = format!("{} gmipc::Mixture\n", std::mem::size_of::<shared_types::Mixture>());
         assert_eq!(String::from_utf8_lossy(&run.stdout), want, "{lang}");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -29,10 +29,9 @@ fn client(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../clients/python").join(name).display().to_string()
 }
 
-fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gmipc-py-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// Removed when it goes out of scope, pass or fail.
+fn scratch(tag: &str) -> shared_types::files::ScratchDir {
+    shared_types::files::ScratchDir::new(&format!("gmipc-py-{tag}")).unwrap()
 }
 
 #[test]
@@ -52,7 +51,7 @@ fn the_python_ipc_stage_serves_a_lockstep_trial() {
             &stage,
             "--out",
         ])
-        .arg(&out)
+        .arg(out.path())
         .output()
         .unwrap();
     assert!(
@@ -76,7 +75,6 @@ fn the_python_ipc_stage_serves_a_lockstep_trial() {
     }
     // The fit serves the furniture in view: the planner got barriers.
     assert!(steps.iter().filter(|s| s.components > 0).count() > 20, "{steps:?}");
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -84,7 +82,7 @@ fn the_python_viewer_reads_the_mixtures_of_a_running_realtime_run() {
     let out = scratch("viewer");
     let mut run = Command::new(gmipc())
         .args(["run", "--realtime", "--scenario", "mixed", "--seed", "9000000", "--steps", "40", "--out"])
-        .arg(&out)
+        .arg(out.path())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -93,7 +91,7 @@ fn the_python_viewer_reads_the_mixtures_of_a_running_realtime_run() {
     let o = Command::new(python())
         .arg(client("viewer.py"))
         .arg("--out")
-        .arg(&out)
+        .arg(out.path())
         .args(["--count", "10"])
         .output()
         .unwrap();
@@ -106,5 +104,4 @@ fn the_python_viewer_reads_the_mixtures_of_a_running_realtime_run() {
     assert_eq!(seqs.len(), 10, "{text}");
     assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "mixtures in step order, none lost: {seqs:?}");
     assert!(text.lines().last().unwrap().contains("10 mixtures"), "{text}");
-    let _ = std::fs::remove_dir_all(&out);
 }

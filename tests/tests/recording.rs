@@ -13,14 +13,14 @@ use common::gmipc;
 
 #[test]
 fn a_recorded_run_holds_every_channel_once_per_step_with_the_values_of_steps_csv() {
-    let out = std::env::temp_dir().join(format!("gmipc-record-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    // Removed when it goes out of scope, pass or fail.
+    let out = shared_types::files::ScratchDir::new("gmipc-record").unwrap();
     let id = format!("rec-test-{}", std::process::id());
     // Real time: 100 ms a step, so the recorder never falls behind the stages.
     let o = Command::new(gmipc())
         .args(["run", "--scenario", "mixed", "--seed", "9000000", "--ipc", "em", "--steps", "25"])
         .args(["--realtime", "--record", "--record-cloud-every", "1", "--run-id", &id, "--out"])
-        .arg(&out)
+        .arg(out.path())
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -108,20 +108,18 @@ fn a_recorded_run_holds_every_channel_once_per_step_with_the_values_of_steps_csv
         .collect();
     assert!(drawn.iter().all(|&n| n <= shared_types::limits::K_MAX), "{drawn:?}");
     assert!(drawn.iter().any(|&n| n > 0), "no step served an ellipse: {drawn:?}");
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
 fn a_bad_run_id_is_named_before_any_stage_starts() {
-    let out = std::env::temp_dir().join(format!("gmipc-record-badid-{}", std::process::id()));
+    let out = shared_types::files::ScratchDir::new("gmipc-record-badid").unwrap();
     let o = Command::new(gmipc())
         .args(["run", "--scenario", "chair", "--run-id", "my/run", "--steps", "5", "--out"])
-        .arg(&out)
+        .arg(out.path())
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("--run-id") && err.contains("'/'"), "{err}");
     assert!(!out.join("run.json").exists());
-    let _ = std::fs::remove_dir_all(&out);
 }

@@ -49,6 +49,14 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
     assert_eq!(side("gm-ipc-sofa-no-nll")["options"]["alpha"], 0.0);
     let nav: NavReport = read(&out.join("eval/gm-ipc-mixed/nav.json")).unwrap();
     assert_eq!(nav.trials, 1);
+    // Its trial row: the evaluation seed, and an outcome that agrees with the summary.
+    let rows = std::fs::read_to_string(out.join("eval/gm-ipc-mixed/nav_trials.csv")).unwrap();
+    let lines: Vec<&str> = rows.lines().collect();
+    assert_eq!(lines[0], "seed,outcome,steps,path_length_m,efficiency,fallback_steps", "{rows}");
+    assert_eq!(lines.len(), 2, "{rows}");
+    let cells: Vec<&str> = lines[1].split(',').collect();
+    assert_eq!(cells[0], nav.seed.to_string(), "{rows}");
+    assert_eq!(cells[1] == "reached", nav.success_rate == 1.0, "{rows}");
     let c: ConfidenceReport = read(&out.join("eval/gm-ipc-mixed/confidence.json")).unwrap();
     assert!((0.0..=1.0).contains(&c.solved_confidence_mean), "{c:?}");
     // (table, a column our run always fills: nav has no path figures without a success)

@@ -1,8 +1,9 @@
 //! The shipped mixed model drives through the scene files of launch/scenes, whose furniture
 //! shapes no scenario has (a U-shaped sectional, a desk with a return whose tops the camera
 //! cannot see, three obstacles where scenarios have two, a bench on legs between two ottomans,
-//! a tall bookshelf beside an armchair): it reaches the goal without touching
-//! any footprint, and its run writes the step pictures. Lockstep runs are deterministic.
+//! a tall bookshelf beside an armchair, a T-shaped table with two stools, a zig-zag modular
+//! sofa): it reaches the goal without touching any footprint, and its run writes the step
+//! pictures. Lockstep runs are deterministic.
 
 use std::path::Path;
 use std::process::Command;
@@ -14,9 +15,18 @@ use common::gmipc;
 fn the_shipped_mixed_model_reaches_the_goal_in_unseen_furniture() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let model = root.join("models/gm-ipc-mixed.safetensors");
-    for scene in ["u-sectional", "desk-return", "sofa-and-table", "bench-ottomans", "shelf-armchair"] {
-        let out = std::env::temp_dir().join(format!("gmipc-scene-nav-{scene}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
+    let scenes = [
+        "u-sectional",
+        "desk-return",
+        "sofa-and-table",
+        "bench-ottomans",
+        "shelf-armchair",
+        "t-table",
+        "zigzag-sofa",
+    ];
+    for scene in scenes {
+        // Removed when it goes out of scope, pass or fail.
+        let out = shared_types::files::ScratchDir::new(&format!("gmipc-scene-nav-{scene}")).unwrap();
         let file = root.join(format!("launch/scenes/{scene}.toml"));
         let o = Command::new(gmipc())
             .args(["run", "--scene", file.to_str().unwrap(), "--ipc", model.to_str().unwrap()])
@@ -30,6 +40,5 @@ fn the_shipped_mixed_model_reaches_the_goal_in_unseen_furniture() {
         assert!(!summary.collided, "{scene}: {summary:?}");
         let png = std::fs::read(out.join("snapshots.png")).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{scene}");
-        let _ = std::fs::remove_dir_all(&out);
     }
 }

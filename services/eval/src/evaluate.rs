@@ -13,6 +13,7 @@ use crate::areas::{SAMPLES, STEP_SAMPLES, clipped_union, solved_confidence, step
 use crate::metrics::{BOOTSTRAP_RESAMPLES, group_bootstrap, inclusion_rate, wilson};
 use crate::report::{ConfidenceReport, InvalidSteps, Lemma1, NavReport, ValidityReport};
 use crate::runner::{Trial, run_trial_with};
+use gmipc_sim::record::TrialResult;
 
 /// Stepwise validity threshold (paper Sec. IV-C).
 pub const VALID_INCLUSION: f64 = 0.95;
@@ -396,10 +397,23 @@ pub fn validity_and_confidence(
     validity_confidence(spec, compute, progress, [true, true])
 }
 
+/// Columns of `nav_trials.csv` (`Nav::rows`: one per trial, in seed order; efficiency is NaN for
+/// a trial that did not reach the goal).
+pub const NAV_COLUMNS: [&str; 6] =
+    ["seed", "outcome", "steps", "path_length_m", "efficiency", "fallback_steps"];
+
+/// nav.json's figures and the trial rows behind them.
+#[derive(Debug, Clone)]
+pub struct Nav {
+    pub report: NavReport,
+    pub rows: Vec<TrialResult>,
+}
+
 /// nav.json: success = goal within 500 steps without collision.
-pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<NavReport, String> {
+pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Nav, String> {
     let (mut success, mut collisions, mut timeouts, mut fallbacks) = (0usize, 0usize, 0usize, 0usize);
     let (mut steps, mut length, mut efficiency, mut ctrl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut rows = Vec::new();
     run(spec, |k, trial, _| {
         let fallback = shared_types::PlanStatus::Fallback as u32;
         fallbacks += trial.rows.iter().filter(|row| row.command.status == fallback).count();
@@ -413,10 +427,11 @@ pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<NavRe
         timeouts += (!r.success && !r.collided) as usize;
         efficiency.extend(r.path_efficiency);
         ctrl.extend(trial.ctrl_ms.iter().copied());
+        rows.push(r.clone());
         progress(k, trial);
     })?;
     let n = spec.trials;
-    Ok(NavReport {
+    let report = NavReport {
         model: spec.kind.to_string(),
         scenario: spec.scenario.as_str().into(),
         seed: spec.seed,
@@ -432,7 +447,8 @@ pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<NavRe
         timeouts,
         fallback_steps: fallbacks,
         note: "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step; fallback_steps: braking fallbacks over all trials".into(),
-    })
+    };
+    Ok(Nav { report, rows })
 }
 
 #[cfg(test)]
