@@ -24,7 +24,8 @@ pub enum Eval {
     Validity(EvalArgs),
     /// Solved confidence at equal union area, Table IV (confidence.json).
     Confidence(EvalArgs),
-    /// Navigation: success, steps, path length, efficiency, control time (nav.json).
+    /// Navigation: success, steps, path length, efficiency, control time (nav.json), and one row
+    /// per trial (nav_trials.csv).
     Nav(EvalArgs),
 }
 
