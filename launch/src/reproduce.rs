@@ -51,18 +51,25 @@ pub struct Args {
     /// flags.
     #[arg(long)]
     resume: bool,
+    /// Only these models (comma-separated file stems, e.g. gm-ipc-mixed,ellip-1-mixed) and
+    /// what they need: their data, DAgger round, training, calibration, evaluations and run
+    /// figure, with the oracle and em rows of their scenarios measured beside them. The
+    /// tables show "-" for the rest.
+    #[arg(long, value_name = "MODEL,...", value_delimiter = ',')]
+    only: Vec<String>,
 }
 
 /// What a run's jobs depend on: `--resume` goes on only with the same.
 fn signature(a: &Args) -> String {
     format!(
-        "gmipc reproduce{}{}{}{}{}{}",
+        "gmipc reproduce{}{}{}{}{}{}{}",
         if a.quick { " --quick" } else { "" },
         if a.shipped_sizes { " --shipped-sizes" } else { "" },
         a.models.as_ref().map(|m| format!(" --models {}", m.display())).unwrap_or_default(),
         a.calibration_trials.map(|n| format!(" --calibration-trials {n}")).unwrap_or_default(),
         a.calibration_rounds.map(|n| format!(" --calibration-rounds {n}")).unwrap_or_default(),
         a.calibration_epsilon.map(|e| format!(" --calibration-epsilon {e}")).unwrap_or_default(),
+        if a.only.is_empty() { String::new() } else { format!(" --only {}", a.only.join(",")) },
     )
 }
 
@@ -218,7 +225,51 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
         jobs.extend(train_jobs(a, sizes, &out, &md));
     }
     jobs.extend(eval_jobs(a, sizes, &out, &md));
-    jobs
+    if a.only.is_empty() { jobs } else { only(jobs, &a.only) }
+}
+
+/// The jobs of `names` (models() stems) and of the references on their scenarios, with every
+/// job they wait for.
+fn only(jobs: Vec<Job>, names: &[String]) -> Vec<Job> {
+    let recipes = models();
+    let mut wanted: Vec<String> = Vec::new();
+    for n in names {
+        let Some(r) = recipes.iter().find(|r| &r.name == n) else { continue };
+        for kind in ["train", "calibrate", "validity", "nav", "figure"] {
+            wanted.push(format!("{kind} {n}"));
+        }
+        for reference in tables::REFERENCES {
+            wanted.extend(["validity", "nav"].map(|kind| format!("{kind} {reference}-{}", r.scenario)));
+        }
+    }
+    loop {
+        let missing: Vec<String> = jobs
+            .iter()
+            .filter(|j| wanted.contains(&j.name))
+            .flat_map(|j| j.after.iter().filter(|d| !wanted.contains(d)).cloned())
+            .collect();
+        if missing.is_empty() {
+            break;
+        }
+        for d in missing {
+            if !wanted.contains(&d) {
+                wanted.push(d);
+            }
+        }
+    }
+    jobs.into_iter().filter(|j| wanted.contains(&j.name)).collect()
+}
+
+/// `--only`'s names that are not a model of the tables, named with the ones that are.
+fn check_only(names: &[String]) -> Result<(), Failure> {
+    let known: Vec<String> = models().into_iter().map(|r| r.name).collect();
+    match names.iter().find(|n| !known.contains(n)) {
+        Some(bad) => Err(Failure::input(format!(
+            "--only: no model {bad:?} in the tables; the models are {}",
+            known.join(", ")
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Each scenario's oracle-driven data, its round-0 model and the DAgger data that model drives.
@@ -428,9 +479,10 @@ pub fn run(a: Args) -> Result<(), Failure> {
     {
         return Err(Failure::input("--calibration-* apply to models reproduce trains, not to --models"));
     }
+    check_only(&a.only)?;
     let models_dir = a.models.clone().unwrap_or_else(|| a.out.join("models"));
     if let Some(m) = &a.models {
-        for r in models() {
+        for r in models().into_iter().filter(|r| a.only.is_empty() || a.only.contains(&r.name)) {
             let f = m.join(format!("{}.safetensors", r.name));
             gmipc_ipc::persist::load_info(&f).map_err(|e| Failure::input(format!("--models: {e}")))?;
         }

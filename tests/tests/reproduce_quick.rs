@@ -131,3 +131,37 @@ fn bad_calibration_flags_are_named_before_any_job_starts() {
         assert!(err.contains("--shipped-sizes"), "{other:?}: {err}");
     }
 }
+
+#[test]
+fn only_runs_the_named_models_and_what_they_need() {
+    let out = scratch("only");
+    let err = refused(&out, &["--quick", "--only", "gm-ipc-chair,gm-ipc-kitchen"]);
+    assert!(err.contains("\"gm-ipc-kitchen\"") && err.contains("ellip-2-mixed"), "{err}");
+    let o = Command::new(gmipc())
+        .args(["reproduce", "--quick", "--only", "gm-ipc-chair", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    // Its data, DAgger round, training, calibration and validity, and the references beside it.
+    assert!(stdout.contains("reproduce: 8 jobs"), "{stdout}");
+    let v: ValidityReport = read(&out.join("eval/gm-ipc-chair/validity.json")).unwrap();
+    assert_eq!(v.trials, 1);
+    for r in ["oracle-chair", "em-chair"] {
+        assert!(out.join("eval").join(r).join("validity.json").is_file(), "{r}");
+    }
+    let models: Vec<_> =
+        std::fs::read_dir(out.join("models")).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(models.iter().all(|f| f.to_string_lossy().starts_with("gm-ipc-chair.")), "{models:?}");
+    // The tables are written with the other rows empty.
+    let csv = std::fs::read_to_string(out.join("tables/table1_validity.csv")).unwrap();
+    assert!(csv.lines().any(|l| l.starts_with("chair,gm-ipc,") && !l.contains(",-,-,")), "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("chair,ellip-1,-,")), "{csv}");
+    // --resume goes on only with the same selection.
+    let o = Command::new(gmipc())
+        .args(["reproduce", "--quick", "--resume", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--only gm-ipc-chair"));
+}
