@@ -17,12 +17,7 @@ fn scratch(tag: &str) -> shared_types::files::ScratchDir {
 #[test]
 fn the_quick_reproduction_writes_every_table_and_figure() {
     let out = scratch("quick");
-    let o = Command::new(gmipc())
-        .args(["reproduce", "--quick", "--calibration-trials", "1", "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = succeeded(&out, &["--quick", "--calibration-trials", "1"]);
     // The override reached every calibrate job.
     let log = std::fs::read_to_string(out.join("logs/calibrate-gm-ipc-mixed.log")).unwrap();
     assert!(log.contains("(1 trials per round"), "{log}");
@@ -94,6 +89,14 @@ fn the_quick_reproduction_writes_every_table_and_figure() {
     assert!(err.contains("--calibration-trials 1") && err.contains("--resume"), "{err}");
 }
 
+/// `gmipc reproduce ARGS --out OUT`, which must succeed: its stdout.
+fn succeeded(out: &std::path::Path, args: &[&str]) -> String {
+    let o = Command::new(gmipc()).arg("reproduce").args(args).arg("--out").arg(out).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{args:?}: {stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    stdout
+}
+
 /// `gmipc reproduce ARGS --out OUT` refused as bad input before any job starts: its stderr.
 fn refused(out: &std::path::Path, args: &[&str]) -> String {
     let o = Command::new(gmipc()).arg("reproduce").args(args).arg("--out").arg(out).output().unwrap();
@@ -137,12 +140,7 @@ fn only_runs_the_named_models_and_what_they_need() {
     let out = scratch("only");
     let err = refused(&out, &["--quick", "--only", "gm-ipc-chair,gm-ipc-kitchen"]);
     assert!(err.contains("\"gm-ipc-kitchen\"") && err.contains("ellip-2-mixed"), "{err}");
-    let o = Command::new(gmipc())
-        .args(["reproduce", "--quick", "--only", "gm-ipc-chair", "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = succeeded(&out, &["--quick", "--only", "gm-ipc-chair"]);
     // Its data, DAgger round, training, calibration and validity, and the references beside it.
     assert!(stdout.contains("reproduce: 8 jobs"), "{stdout}");
     let v: ValidityReport = read(&out.join("eval/gm-ipc-chair/validity.json")).unwrap();
