@@ -232,28 +232,20 @@ fn plan(a: &Args, sizes: &Sizes, models_dir: &Path) -> Vec<Job> {
 /// job they wait for.
 fn only(jobs: Vec<Job>, names: &[String]) -> Vec<Job> {
     let recipes = models();
-    let mut wanted: Vec<String> = Vec::new();
-    for n in names {
-        let Some(r) = recipes.iter().find(|r| &r.name == n) else { continue };
+    let mut wanted = std::collections::BTreeSet::new();
+    for r in recipes.iter().filter(|r| names.contains(&r.name)) {
         for kind in ["train", "calibrate", "validity", "nav", "figure"] {
-            wanted.push(format!("{kind} {n}"));
+            wanted.insert(format!("{kind} {}", r.name));
         }
         for reference in tables::REFERENCES {
             wanted.extend(["validity", "nav"].map(|kind| format!("{kind} {reference}-{}", r.scenario)));
         }
     }
-    loop {
-        let missing: Vec<String> = jobs
-            .iter()
-            .filter(|j| wanted.contains(&j.name))
-            .flat_map(|j| j.after.iter().filter(|d| !wanted.contains(d)).cloned())
-            .collect();
-        if missing.is_empty() {
-            break;
-        }
-        for d in missing {
-            if !wanted.contains(&d) {
-                wanted.push(d);
+    let mut open: Vec<String> = wanted.iter().cloned().collect();
+    while let Some(name) = open.pop() {
+        for d in jobs.iter().filter(|j| j.name == name).flat_map(|j| &j.after) {
+            if wanted.insert(d.clone()) {
+                open.push(d.clone());
             }
         }
     }

@@ -411,25 +411,21 @@ pub struct Nav {
 
 /// nav.json: success = goal within 500 steps without collision.
 pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Nav, String> {
-    let (mut success, mut collisions, mut timeouts, mut fallbacks) = (0usize, 0usize, 0usize, 0usize);
-    let (mut steps, mut length, mut efficiency, mut ctrl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut rows = Vec::new();
+    let (mut rows, mut ctrl) = (Vec::new(), Vec::new());
     run(spec, |k, trial, _| {
-        let fallback = shared_types::PlanStatus::Fallback as u32;
-        fallbacks += trial.rows.iter().filter(|row| row.command.status == fallback).count();
-        let r = &trial.result;
-        if r.success {
-            success += 1;
-            steps.push(r.steps as f64);
-            length.push(r.path_length_m);
-        }
-        collisions += r.collided as usize;
-        timeouts += (!r.success && !r.collided) as usize;
-        efficiency.extend(r.path_efficiency);
         ctrl.extend(trial.ctrl_ms.iter().copied());
-        rows.push(r.clone());
+        rows.push(trial.result.clone());
         progress(k, trial);
     })?;
+    // Every figure but the control time is a function of the trial rows.
+    let reached: Vec<&TrialResult> = rows.iter().filter(|r| r.success).collect();
+    let success = reached.len();
+    let steps: Vec<f64> = reached.iter().map(|r| r.steps as f64).collect();
+    let length: Vec<f64> = reached.iter().map(|r| r.path_length_m).collect();
+    let efficiency: Vec<f64> = rows.iter().filter_map(|r| r.path_efficiency).collect();
+    let collisions = rows.iter().filter(|r| r.collided).count();
+    let timeouts = rows.iter().filter(|r| !r.success && !r.collided).count();
+    let fallbacks = rows.iter().map(|r| r.fallback_steps as usize).sum();
     let n = spec.trials;
     let report = NavReport {
         model: spec.kind.to_string(),
