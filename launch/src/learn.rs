@@ -109,12 +109,6 @@ pub struct TrainArgs {
     /// model's architecture.
     #[arg(long)]
     slot_above_floor: bool,
-    /// Slot head: each slot also reads how much of the floor round it (past its far edge and
-    /// beside it, a 3 x 3 grid) the camera has seen free in this trial, by rays cast over the
-    /// maps from the robot's poses: where a hidden wing is not. Needs data recorded with the
-    /// seen floor (this version's gmipc datagen); saved in the model's architecture.
-    #[arg(long)]
-    slot_seen: bool,
     /// Slot head: hidden width of the MLP every slot goes through (saved in the model's
     /// architecture).
     #[arg(long, default_value_t = SLOT_HIDDEN, value_name = "N")]
@@ -304,7 +298,6 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
         (args.slot_shape, "--slot-shape"),
         (args.slot_heights, "--slot-heights"),
         (args.slot_above_floor, "--slot-above-floor"),
-        (args.slot_seen, "--slot-seen"),
         (args.slot_width != SLOT_HIDDEN, "--slot-width"),
     ] {
         if on && head != Head::Slots {
@@ -463,16 +456,6 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             )));
         }
     }
-    if args.slot_seen {
-        if let Some((name, _)) =
-            [("train", &train_split), ("val", &val_split)].into_iter().find(|(_, s)| !s.has_seen())
-        {
-            return Err(Failure::input(format!(
-                "--slot-seen: the {name} data has no seen floor (recorded before session 25, or one of the \
-                 --data directories lacks it); regenerate it with this version's gmipc datagen"
-            )));
-        }
-    }
     let opts = TrainOptions {
         components: args.components,
         epochs: args.epochs,
@@ -498,7 +481,6 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         slot_shape: args.slot_shape,
         slot_heights: args.slot_heights,
         slot_above_floor: args.slot_above_floor,
-        slot_seen: args.slot_seen,
     };
     if let Some(init) = &args.init {
         persist::load_info_for(init, &arch).map_err(|e| Failure::input(format!("--init: {e}")))?;

@@ -89,16 +89,12 @@ fn generate_serial(
 ) -> Result<Split, String> {
     let grid = config.grid.spec();
     let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
-    split.record_seen();
-    let view = gmipc_ipc::seen::FloorView::of(&config.camera);
     let mut driver = Provider::new(collector.driver.clone(), config)?;
     for seed in seeds {
         let before = split.steps();
         let scene = Scene::generate(scenario, seed);
         let mut rng = gmipc_sim::rng_for(seed, 7, 0);
         let mut trial_index = None;
-        // Every frame adds to the floor seen, also the frames not recorded.
-        let mut seen = gmipc_ipc::seen::SeenFree::new(grid.cells_x as usize, view);
         let compute =
             Compute::new(shared_types::config::ComputePolicy::Cpu).expect("the CPU reference always exists");
         run_trial_with(
@@ -110,8 +106,6 @@ fn generate_serial(
             |_, u| [u[0] + collector.noise * gauss(&mut rng), u[1] + collector.noise * gauss(&mut rng)],
             |sim, step| {
                 let t = *trial_index.get_or_insert_with(|| split.push_trial(seed, sim.truth().free_cells()));
-                let pose = gmipc_ipc::slots::Pose::of(&step.map.robot);
-                let seen_now = seen.observe(seed, step.seq, step.cells, &pose);
                 if step.seq % STRIDE != 0 || step.truth_points.is_empty() {
                     return;
                 }
@@ -132,7 +126,6 @@ fn generate_serial(
                         ([p.x, p.y], if known { labels[i] } else { gmipc_ipc::dataset::UNKNOWN_OBSTACLE })
                     }),
                 );
-                split.push_seen(seen_now);
             },
         );
         tick(split.steps() - before);

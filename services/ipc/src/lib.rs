@@ -11,7 +11,6 @@ pub mod model;
 pub mod nearby;
 pub mod persist;
 mod provider;
-pub mod seen;
 pub mod slot_net;
 pub mod slots;
 pub mod train;
