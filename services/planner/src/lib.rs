@@ -11,4 +11,4 @@ mod qp;
 
 pub use ellipse::Ellipse;
 pub use gamma::adaptive_gamma;
-pub use mpc::{Plan, Planner};
+pub use mpc::{Plan, Planner, RETRACE_AFTER, RETRACE_STEPS};

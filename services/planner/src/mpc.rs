@@ -1,5 +1,6 @@
 //! Paper eq. (18) as a sequence of convex QPs (the QP itself: crate::qp), with the guide, the
-//! memory of recent ellipses and the braking fallback around it.
+//! memory of recent ellipses and the braking fallback around it. A robot that has braked for
+//! `RETRACE_AFTER` steps in a row drives back along its own path for `RETRACE_STEPS` steps.
 
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -14,6 +15,17 @@ use crate::qp::{Qp, sizes};
 
 /// A slack above this counts as active (the step is "relaxed").
 const SLACK_ACTIVE: f64 = 1e-4;
+/// Braking fallbacks in a row before the robot retraces its path, and the steps it retraces.
+/// Why: a robot whose sets have grown over it (it stands where the contract says an obstacle
+/// may be, and has not collided) can find no move that enters no set deeper; braking then
+/// changes nothing (the view, the map and the sets stay), so it stood until the trial timed
+/// out (a corridor between two shelves, docs/RESULTS.md, session 25). The path it drove is free
+/// (the obstacles are static), so driving back along it is safe whatever the sets say, and
+/// turns the camera.
+pub const RETRACE_AFTER: u32 = 10;
+pub const RETRACE_STEPS: u32 = 20;
+/// Positions of the path kept for retracing.
+const TRAIL_MAX: usize = 1000;
 
 /// The planner's answer for one control step.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,6 +71,12 @@ pub struct Planner {
     m: usize,
     /// The ellipses of recent steps, newest last.
     memory: VecDeque<Vec<Ellipse>>,
+    /// Where the robot has been in this trial, newest last (consecutive entries one step apart).
+    trail: VecDeque<[f64; 2]>,
+    goal: Option<[f64; 2]>,
+    /// Braking fallbacks in a row, and retrace steps left.
+    braked: u32,
+    retrace_left: u32,
 }
 
 /// A 10 cm guide grid over the 10 m arena.
@@ -88,6 +106,10 @@ impl Planner {
             guide: Guide::new(cfg_guide_cells(), config.planner.guide_kept_route_cost),
             m,
             memory: VecDeque::new(),
+            trail: VecDeque::new(),
+            goal: None,
+            braked: 0,
+            retrace_left: 0,
         }
     }
 
@@ -139,7 +161,85 @@ impl Planner {
             GammaMode::Adaptive => adaptive_gamma(x0, &ellipses, &self.cfg),
             GammaMode::Fixed => self.cfg.gamma_fixed,
         };
-        self.plan_with(x0, goal, &ellipses, gamma)
+        self.follow_trail(x0, goal);
+        if self.retrace_left > 0 {
+            self.fallbacks += 1;
+            return self.retrace(x0, goal, gamma, "retracing".into());
+        }
+        let plan = self.plan_with(x0, goal, &ellipses, gamma);
+        if plan.status != PlanStatus::Fallback {
+            self.braked = 0;
+            return plan;
+        }
+        self.braked += 1;
+        if self.braked < RETRACE_AFTER || self.trail.len() < 2 {
+            return plan;
+        }
+        self.braked = 0;
+        self.retrace_left = RETRACE_STEPS;
+        let why = format!("braked {RETRACE_AFTER} steps in a row ({})", plan.reason.unwrap_or_default());
+        self.retrace(x0, goal, gamma, why)
+    }
+
+    /// Adds `x0` to the trail; a jump no step can make, or another goal, starts a new one.
+    fn follow_trail(&mut self, x0: [f64; 2], goal: [f64; 2]) {
+        let reach = 1.5 * self.vmax * self.dt + 1e-3;
+        let jumped = self.trail.back().is_some_and(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]) > reach);
+        if jumped || self.goal != Some(goal) || !x0.iter().all(|v| v.is_finite()) {
+            self.trail.clear();
+            (self.braked, self.retrace_left) = (0, 0);
+        }
+        self.goal = Some(goal);
+        if x0.iter().all(|v| v.is_finite())
+            && !self.trail.back().is_some_and(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]) < 1e-4)
+        {
+            self.trail.push_back(x0);
+            if self.trail.len() > TRAIL_MAX {
+                self.trail.pop_front();
+            }
+        }
+    }
+
+    /// One step back along the trail (to the position before this one): a fallback step, which
+    /// the caller counts.
+    fn retrace(&mut self, x0: [f64; 2], goal: [f64; 2], gamma: f64, why: String) -> Plan {
+        let start = Instant::now();
+        self.retrace_left = self.retrace_left.saturating_sub(1);
+        self.previous = None;
+        self.trail.pop_back();
+        let Some(&p) = self.trail.back() else {
+            self.retrace_left = 0;
+            return Self::braking(goal, gamma, Some(format!("{why}; no path left to retrace")));
+        };
+        let (dx, dy) = (p[0] - x0[0], p[1] - x0[1]);
+        let d = dx.hypot(dy);
+        // One recorded step is at most vmax dt long; scale down rather than overshoot.
+        let s = if d > self.vmax * self.dt { self.vmax * self.dt / d } else { 1.0 };
+        let mut plan = Self::braking(goal, gamma, Some(format!("{why}: driving back along the path")));
+        plan.velocity = [dx * s / self.dt, dy * s / self.dt];
+        plan.target = p;
+        plan.solve_ns = start.elapsed().as_nanos() as u64;
+        plan
+    }
+
+    /// A braking plan towards `goal`, not yet counted as a fallback.
+    fn braking(goal: [f64; 2], gamma: f64, reason: Option<String>) -> Plan {
+        Plan {
+            velocity: [0.0; 2],
+            status: PlanStatus::Fallback,
+            gamma,
+            iterations: 0,
+            solver_iterations: 0,
+            ellipses: 0,
+            max_slack: 0.0,
+            solve_ns: 0,
+            guide_ns: 0,
+            linearise_ns: 0,
+            qp_ns: 0,
+            predicted: Vec::new(),
+            reason,
+            target: goal,
+        }
     }
 
     /// One message step: the command for a mixture (trace carried over).
@@ -164,22 +264,7 @@ impl Planner {
     /// One control step with explicit ellipses and gamma.
     pub fn plan_with(&mut self, x0: [f64; 2], goal: [f64; 2], ellipses: &[Ellipse], gamma: f64) -> Plan {
         let start = Instant::now();
-        let mut plan = Plan {
-            velocity: [0.0; 2],
-            status: PlanStatus::Fallback,
-            gamma,
-            iterations: 0,
-            solver_iterations: 0,
-            ellipses: 0,
-            max_slack: 0.0,
-            solve_ns: 0,
-            guide_ns: 0,
-            linearise_ns: 0,
-            qp_ns: 0,
-            predicted: Vec::new(),
-            reason: None,
-            target: goal,
-        };
+        let mut plan = Self::braking(goal, gamma, None);
         if !(x0.iter().chain(&goal).all(|v| v.is_finite()) && gamma.is_finite()) {
             return self.fall_back(plan, start, "non-finite robot state or gamma".into());
         }
@@ -284,7 +369,9 @@ impl shared_types::stage::PlannerRole for Planner {
     fn plan(&mut self, mixture: &Mixture) -> (Command, Option<String>) {
         let (command, plan) = self.command(mixture);
         let note = (plan.status == PlanStatus::Fallback).then(|| {
-            format!("step {}: fallback, braking ({})", mixture.trace.seq, plan.reason.unwrap_or_default())
+            let reason = plan.reason.unwrap_or_default();
+            let what = if plan.velocity == [0.0; 2] { "braking" } else { "retracing" };
+            format!("step {}: fallback, {what} ({reason})", mixture.trace.seq)
         });
         (command, note)
     }

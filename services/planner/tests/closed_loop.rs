@@ -271,3 +271,60 @@ fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
         assert!(h >= -H_TOL, "step {step}: the robot is inside B (h {h})");
     }
 }
+
+/// The component whose planner ellipse (tau-ellipse grown by the robot's radius and clearance)
+/// has centre `c`, semi-axes `a` >= `b` and angle `theta`.
+fn component_for(config: &Config, c: [f64; 2], a: f64, b: f64, theta: f64) -> Component {
+    let (tau, r) = (shared_types::chi2_2(config.ipc.rho), config.robot.radius + config.planner.clearance_m);
+    let (l1, l2) = (((a - r) / tau.sqrt()).powi(2), ((b - r) / tau.sqrt()).powi(2));
+    let (s, co) = theta.sin_cos();
+    let cov = [co * co * l1 + s * s * l2, s * co * (l1 - l2), s * s * l1 + co * co * l2];
+    Component { mean: [c[0] as f32, c[1] as f32], cov: cov.map(|v| v as f32), weight: 1.0 }
+}
+
+#[test]
+fn a_robot_the_sets_have_closed_round_brakes_then_drives_back_along_its_own_path() {
+    let config = Config::default();
+    let mut planner = Planner::new(&config);
+    let mut robot = RobotState { position: [0.0, -2.0], goal: [0.0, 3.0], radius: 0.2, ..Default::default() };
+    let mut driven = vec![robot.position];
+    for _ in 0..25 {
+        let plan = planner.plan(&robot, &[]);
+        advance(&mut robot, plan.velocity, config.run.dt);
+        driven.push(robot.position);
+    }
+    // Four sets grow over the robot where it stands: every way out goes deeper into one.
+    let at = [robot.position[0] as f64, robot.position[1] as f64];
+    let sets: Vec<Component> = [
+        ([-0.116, -0.040], 1.095, 0.609, 0.707),
+        ([-0.661, -0.259], 1.472, 0.446, 1.072),
+        ([0.345, 0.584], 0.674, 0.344, 0.823),
+        ([0.596, -0.806], 1.651, 0.561, 0.832),
+    ]
+    .map(|(c, a, b, t)| component_for(&config, [at[0] + c[0], at[1] + c[1]], a, b, t))
+    .to_vec();
+    let mut moved_at = None;
+    let steps = gmipc_planner::RETRACE_AFTER - 1 + gmipc_planner::RETRACE_STEPS;
+    for step in 0..steps {
+        let plan = planner.plan(&robot, &sets);
+        assert_eq!(plan.status, PlanStatus::Fallback, "step {step}: {:?}", plan.reason);
+        let before = robot.position;
+        advance(&mut robot, plan.velocity, config.run.dt);
+        if robot.position != before {
+            moved_at.get_or_insert(step);
+            // Each step lands on the position the robot held one step earlier on its way in.
+            let k = driven.iter().rposition(|p| *p == before).expect("retracing from a driven position");
+            let back = driven[k - 1];
+            let off = (robot.position[0] - back[0]).hypot(robot.position[1] - back[1]);
+            assert!(off < 1e-5, "step {step}: {off} m off the driven path");
+            assert!(plan.reason.as_deref().unwrap().contains("driving back"), "{:?}", plan.reason);
+        } else {
+            assert!(moved_at.is_none(), "step {step}: stopped while retracing");
+        }
+    }
+    // Braked RETRACE_AFTER - 1 steps, then drove back RETRACE_STEPS steps.
+    assert_eq!(moved_at, Some(gmipc_planner::RETRACE_AFTER - 1));
+    let (end, entered) = (robot.position, driven[driven.len() - 1 - gmipc_planner::RETRACE_STEPS as usize]);
+    assert!((end[0] - entered[0]).abs() < 1e-5 && (end[1] - entered[1]).abs() < 1e-5, "{end:?} {entered:?}");
+    assert_eq!(planner.fallbacks(), steps as u64);
+}
