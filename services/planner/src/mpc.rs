@@ -181,9 +181,11 @@ impl Planner {
         self.retrace(x0, goal, gamma, why)
     }
 
-    /// Adds `x0` to the trail; a jump no step can make, or another goal, starts a new one.
+    /// Adds `x0` to the trail; a move longer than one step (a new trial, or a step the planner
+    /// did not see, whose path between the two positions it does not know), or another goal,
+    /// starts a new one.
     fn follow_trail(&mut self, x0: [f64; 2], goal: [f64; 2]) {
-        let reach = 1.5 * self.vmax * self.dt + 1e-3;
+        let reach = self.vmax * self.dt + 1e-3;
         let jumped = self.trail.back().is_some_and(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]) > reach);
         if jumped || self.goal != Some(goal) || !x0.iter().all(|v| v.is_finite()) {
             self.trail.clear();
@@ -212,9 +214,8 @@ impl Planner {
             return Self::braking(goal, gamma, Some(format!("{why}; no path left to retrace")));
         };
         let (dx, dy) = (p[0] - x0[0], p[1] - x0[1]);
-        let d = dx.hypot(dy);
-        // One recorded step is at most vmax dt long; scale down rather than overshoot.
-        let s = if d > self.vmax * self.dt { self.vmax * self.dt / d } else { 1.0 };
+        // A recorded step is at most vmax dt long (up to rounding): never command more.
+        let s = (self.vmax * self.dt / dx.hypot(dy).max(1e-12)).min(1.0);
         let mut plan = Self::braking(goal, gamma, Some(format!("{why}: driving back along the path")));
         plan.velocity = [dx * s / self.dt, dy * s / self.dt];
         plan.target = p;

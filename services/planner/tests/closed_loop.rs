@@ -282,6 +282,19 @@ fn component_for(config: &Config, c: [f64; 2], a: f64, b: f64, theta: f64) -> Co
     Component { mean: [c[0] as f32, c[1] as f32], cov: cov.map(|v| v as f32), weight: 1.0 }
 }
 
+/// Four sets grown over a robot at `at`: every way out goes deeper into one (found by a random
+/// search over such sets, in which the MPC braked through the rest of the trial).
+fn boxed_in(config: &Config, at: [f64; 2]) -> Vec<Component> {
+    [
+        ([-0.116, -0.040], 1.095, 0.609, 0.707),
+        ([-0.661, -0.259], 1.472, 0.446, 1.072),
+        ([0.345, 0.584], 0.674, 0.344, 0.823),
+        ([0.596, -0.806], 1.651, 0.561, 0.832),
+    ]
+    .map(|(c, a, b, t)| component_for(config, [at[0] + c[0], at[1] + c[1]], a, b, t))
+    .to_vec()
+}
+
 #[test]
 fn a_robot_the_sets_have_closed_round_brakes_then_drives_back_along_its_own_path() {
     let config = Config::default();
@@ -293,16 +306,7 @@ fn a_robot_the_sets_have_closed_round_brakes_then_drives_back_along_its_own_path
         advance(&mut robot, plan.velocity, config.run.dt);
         driven.push(robot.position);
     }
-    // Four sets grow over the robot where it stands: every way out goes deeper into one.
-    let at = [robot.position[0] as f64, robot.position[1] as f64];
-    let sets: Vec<Component> = [
-        ([-0.116, -0.040], 1.095, 0.609, 0.707),
-        ([-0.661, -0.259], 1.472, 0.446, 1.072),
-        ([0.345, 0.584], 0.674, 0.344, 0.823),
-        ([0.596, -0.806], 1.651, 0.561, 0.832),
-    ]
-    .map(|(c, a, b, t)| component_for(&config, [at[0] + c[0], at[1] + c[1]], a, b, t))
-    .to_vec();
+    let sets = boxed_in(&config, [robot.position[0] as f64, robot.position[1] as f64]);
     let mut moved_at = None;
     let steps = gmipc_planner::RETRACE_AFTER - 1 + gmipc_planner::RETRACE_STEPS;
     for step in 0..steps {
@@ -327,4 +331,25 @@ fn a_robot_the_sets_have_closed_round_brakes_then_drives_back_along_its_own_path
     let (end, entered) = (robot.position, driven[driven.len() - 1 - gmipc_planner::RETRACE_STEPS as usize]);
     assert!((end[0] - entered[0]).abs() < 1e-5 && (end[1] - entered[1]).abs() < 1e-5, "{end:?} {entered:?}");
     assert_eq!(planner.fallbacks(), steps as u64);
+}
+
+#[test]
+fn a_robot_that_jumped_has_no_path_to_retrace_and_brakes() {
+    // A trial that starts where the last one ended is another path: nothing of the old one
+    // may be driven back along.
+    let config = Config::default();
+    let mut planner = Planner::new(&config);
+    let mut robot = RobotState { position: [0.0, -2.0], goal: [0.0, 3.0], radius: 0.2, ..Default::default() };
+    for _ in 0..25 {
+        let plan = planner.plan(&robot, &[]);
+        advance(&mut robot, plan.velocity, config.run.dt);
+    }
+    robot.position[0] += 1.0;
+    let at = [robot.position[0] as f64, robot.position[1] as f64];
+    let sets = boxed_in(&config, at);
+    for step in 0..2 * gmipc_planner::RETRACE_AFTER {
+        let plan = planner.plan(&robot, &sets);
+        assert_eq!(plan.status, PlanStatus::Fallback, "step {step}: {:?}", plan.reason);
+        assert_eq!(plan.velocity, [0.0, 0.0], "step {step}: {:?}", plan.reason);
+    }
 }
