@@ -442,7 +442,7 @@ pub fn nav(spec: &Spec, mut progress: impl FnMut(usize, &Trial)) -> Result<Nav, 
         collision_rate_wilson95: wilson(collisions, n),
         timeouts,
         fallback_steps: fallbacks,
-        note: "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step; fallback_steps: braking fallbacks over all trials".into(),
+        note: "steps, path length and efficiency over successful trials; ctrl_ms = mixture provider + MPC per step; fallback_steps: fallback steps (braking, or retracing the path) over all trials".into(),
     };
     Ok(Nav { report, rows })
 }

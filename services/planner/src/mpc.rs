@@ -186,15 +186,14 @@ impl Planner {
     /// starts a new one.
     fn follow_trail(&mut self, x0: [f64; 2], goal: [f64; 2]) {
         let reach = self.vmax * self.dt + 1e-3;
-        let jumped = self.trail.back().is_some_and(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]) > reach);
-        if jumped || self.goal != Some(goal) || !x0.iter().all(|v| v.is_finite()) {
+        let finite = x0.iter().all(|v| v.is_finite());
+        let from_last = self.trail.back().map(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]));
+        if !finite || from_last.is_some_and(|d| d > reach) || self.goal != Some(goal) {
             self.trail.clear();
             (self.braked, self.retrace_left) = (0, 0);
         }
         self.goal = Some(goal);
-        if x0.iter().all(|v| v.is_finite())
-            && !self.trail.back().is_some_and(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]) < 1e-4)
-        {
+        if finite && !self.trail.back().is_some_and(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]) < 1e-4) {
             self.trail.push_back(x0);
             if self.trail.len() > TRAIL_MAX {
                 self.trail.pop_front();
