@@ -14,7 +14,8 @@ use crate::Failure;
 /// Which scene: a generated scenario or a scene file.
 #[derive(clap::Args)]
 pub struct SceneArgs {
-    /// Scenario to generate: chair, sofa, multi-sofa or mixed.
+    /// Scenario to generate: chair, sofa, multi-sofa, mixed, or furnished (two or three pieces
+    /// from a wider catalogue, for training beyond the paper's four).
     #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
     pub scenario: Option<Scenario>,
     /// Seed of the scenario's random layout and sizes.

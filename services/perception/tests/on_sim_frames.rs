@@ -15,10 +15,10 @@ struct Sample {
     sim_index: usize,
 }
 
-/// Frames from every scenario, at the start and part way along the start-goal line.
+/// Frames from each of the paper's scenarios, at the start and part way along the start-goal line.
 fn frames(config: &Config, seeds: std::ops::Range<u64>) -> Vec<Sample> {
     let mut out = Vec::new();
-    for sc in Scenario::ALL {
+    for sc in Scenario::PAPER {
         for seed in seeds.clone() {
             let scene = Scene::generate(sc, seed);
             let mut sim = Simulator::new(scene.clone(), config, seed);

@@ -13,6 +13,10 @@ use crate::geometry::{Box3, Rect2};
 pub enum FurnitureKind {
     Chair,
     LSofa,
+    /// The `furnished` scenario's wider catalogue (crate::furnishings).
+    StraightSofa,
+    Block,
+    Table,
     /// Loaded from a scene file.
     Custom,
 }
@@ -65,7 +69,7 @@ impl Obstacle {
 }
 
 /// A box from its extents along x, y and z in the model frame.
-fn block(x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> Box3 {
+pub(crate) fn block(x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> Box3 {
     Box3 {
         center: [(x[0] + x[1]) / 2.0, (y[0] + y[1]) / 2.0, (z[0] + z[1]) / 2.0],
         half: [(x[1] - x[0]) / 2.0, (y[1] - y[0]) / 2.0, (z[1] - z[0]) / 2.0],
@@ -181,26 +185,27 @@ pub fn l_sofa(size: &SofaSize) -> Obstacle {
     sofa.placed([-long / 2.0, -short / 2.0], 0.0)
 }
 
+/// Area of the footprint union by a fine lattice (independent of the closed forms).
+#[cfg(test)]
+pub(crate) fn lattice_area(o: &Obstacle, h: f64) -> f64 {
+    let (lo, hi) = o.bounds();
+    let mut n = 0usize;
+    let mut y = lo[1] + h / 2.0;
+    while y < hi[1] {
+        let mut x = lo[0] + h / 2.0;
+        while x < hi[0] {
+            n += usize::from(o.footprint().iter().any(|r| r.contains([x, y])));
+            x += h;
+        }
+        y += h;
+    }
+    n as f64 * h * h
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::SeedableRng;
-
-    /// Area of the footprint union by a fine lattice (independent of the closed forms).
-    fn lattice_area(o: &Obstacle, h: f64) -> f64 {
-        let (lo, hi) = o.bounds();
-        let mut n = 0usize;
-        let mut y = lo[1] + h / 2.0;
-        while y < hi[1] {
-            let mut x = lo[0] + h / 2.0;
-            while x < hi[0] {
-                n += usize::from(o.footprint().iter().any(|r| r.contains([x, y])));
-                x += h;
-            }
-            y += h;
-        }
-        n as f64 * h * h
-    }
 
     #[test]
     fn chair_footprint_matches_its_boxes() {

@@ -3,6 +3,7 @@
 //! Everything is a pure function of (scenario, seed, step).
 
 pub mod camera;
+pub mod furnishings;
 pub mod furniture;
 pub mod geometry;
 pub mod record;

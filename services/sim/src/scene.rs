@@ -7,6 +7,7 @@ use std::f64::consts::{FRAC_PI_2, TAU};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::furnishings::{BlockSize, StraightSofaSize, TableSize, solid_block, straight_sofa, table};
 use crate::furniture::{ChairSize, FurnitureKind, Obstacle, SofaSize, chair, l_sofa};
 
 /// Robot-sized clearances that make a scene usable.
@@ -23,10 +24,16 @@ pub enum Scenario {
     Sofa,
     MultiSofa,
     Mixed,
+    /// Two or three pieces from a wider catalogue (chairs, L-sofas, straight sofas, blocks up to
+    /// 5 m long, tables). Not one of the paper's four: training data for furniture beyond them.
+    Furnished,
 }
 
 impl Scenario {
-    pub const ALL: [Scenario; 4] = [Scenario::Chair, Scenario::Sofa, Scenario::MultiSofa, Scenario::Mixed];
+    /// The paper's four, which its tables and the perception figures are about.
+    pub const PAPER: [Scenario; 4] = [Scenario::Chair, Scenario::Sofa, Scenario::MultiSofa, Scenario::Mixed];
+    pub const ALL: [Scenario; 5] =
+        [Scenario::Chair, Scenario::Sofa, Scenario::MultiSofa, Scenario::Mixed, Scenario::Furnished];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -34,15 +41,24 @@ impl Scenario {
             Scenario::Sofa => "sofa",
             Scenario::MultiSofa => "multi-sofa",
             Scenario::Mixed => "mixed",
+            Scenario::Furnished => "furnished",
         }
     }
 
-    fn furniture(self) -> &'static [FurnitureKind] {
+    /// The pieces of one layout attempt. Only `furnished` draws them, so the paper's four
+    /// scenarios keep the random streams (and scenes) they always had.
+    fn furniture(self, rng: &mut impl Rng) -> Vec<FurnitureKind> {
+        use FurnitureKind::*;
         match self {
-            Scenario::Chair => &[FurnitureKind::Chair],
-            Scenario::Sofa => &[FurnitureKind::LSofa],
-            Scenario::MultiSofa => &[FurnitureKind::LSofa, FurnitureKind::LSofa],
-            Scenario::Mixed => &[FurnitureKind::LSofa, FurnitureKind::Chair],
+            Scenario::Chair => vec![Chair],
+            Scenario::Sofa => vec![LSofa],
+            Scenario::MultiSofa => vec![LSofa, LSofa],
+            Scenario::Mixed => vec![LSofa, Chair],
+            Scenario::Furnished => {
+                let catalogue = [Chair, LSofa, StraightSofa, Block, Block, Table];
+                let n = rng.random_range(2..=3);
+                (0..n).map(|_| catalogue[rng.random_range(0..catalogue.len())]).collect()
+            }
         }
     }
 }
@@ -56,10 +72,9 @@ impl fmt::Display for Scenario {
 impl FromStr for Scenario {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Scenario::ALL
-            .into_iter()
-            .find(|sc| sc.as_str() == s)
-            .ok_or_else(|| format!("unknown scenario {s:?}: expected chair, sofa, multi-sofa or mixed"))
+        Scenario::ALL.into_iter().find(|sc| sc.as_str() == s).ok_or_else(|| {
+            format!("unknown scenario {s:?}: expected chair, sofa, multi-sofa, mixed or furnished")
+        })
     }
 }
 
@@ -94,7 +109,10 @@ impl Scene {
 fn random_model(kind: FurnitureKind, rng: &mut impl Rng) -> Obstacle {
     match kind {
         FurnitureKind::Chair => chair(&ChairSize::random(rng)),
-        _ => l_sofa(&SofaSize::random(rng)),
+        FurnitureKind::StraightSofa => straight_sofa(&StraightSofaSize::random(rng)),
+        FurnitureKind::Block => solid_block(&BlockSize::random(rng)),
+        FurnitureKind::Table => table(&TableSize::random(rng)),
+        FurnitureKind::LSofa | FurnitureKind::Custom => l_sofa(&SofaSize::random(rng)),
     }
 }
 
@@ -116,7 +134,7 @@ fn segment_clearance(obstacles: &[Obstacle], a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 fn try_layout(scenario: Scenario, seed: u64, rng: &mut impl Rng) -> Option<Scene> {
-    let kinds = scenario.furniture();
+    let kinds = scenario.furniture(rng);
     // Several pieces share a wider band, so gaps range from comfortable to barely passable.
     let (bx, by) = if kinds.len() > 1 { (2.4, 1.6) } else { (1.5, 0.8) };
     let mut obstacles: Vec<Obstacle> = Vec::new();
@@ -150,6 +168,7 @@ fn try_layout(scenario: Scenario, seed: u64, rng: &mut impl Rng) -> Option<Scene
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::SeedableRng;
 
     #[test]
     fn scenes_are_pure_functions_of_scenario_and_seed() {
@@ -164,7 +183,15 @@ mod tests {
         for sc in Scenario::ALL {
             for seed in 0..40 {
                 let s = Scene::generate(sc, seed);
-                assert_eq!(s.obstacles.len(), sc.furniture().len());
+                let n = s.obstacles.len();
+                assert!(
+                    if sc == Scenario::Furnished {
+                        (2..=3).contains(&n)
+                    } else {
+                        n == sc.furniture(&mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).len()
+                    },
+                    "{sc} {seed}: {n}"
+                );
                 for (i, a) in s.obstacles.iter().enumerate() {
                     assert!(inside_arena(a, 1.0 - 1e-9), "{sc} {seed}");
                     for b in &s.obstacles[i + 1..] {
