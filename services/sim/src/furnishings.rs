@@ -1,10 +1,10 @@
 //! The wider catalogue of the `furnished` scenario: straight sofas, blocks (shelves, benches,
 //! cabinets, ottomans) and four-legged tables, sizes drawn per trial.
 //!
-//! They exist so a network can learn furniture that is neither a chair nor an L: long faces,
-//! tops the camera sees only from afar, legs with nothing between them. Shapes kept out of
-//! every scenario (U sectionals, desks with a return, T and round tables) stay unseen, so the
-//! scene files in launch/scenes test what the network never trained on.
+//! They exist so a file can be measured on, or trained on, furniture that is neither a chair
+//! nor an L: long faces, tops the camera sees only from afar, legs with nothing between them.
+//! Shapes kept out of every scenario (U sectionals, desks with a return, T and round tables)
+//! stay unseen, so the scene files in launch/scenes test what no network trained on.
 
 use rand::Rng;
 

@@ -25,7 +25,8 @@ pub enum Scenario {
     MultiSofa,
     Mixed,
     /// Two or three pieces from a wider catalogue (chairs, L-sofas, straight sofas, blocks up to
-    /// 5 m long, tables). Not one of the paper's four: training data for furniture beyond them.
+    /// 5 m long, tables). Not one of the paper's four: it measures how far a file carries
+    /// beyond them (docs/RESULTS.md, session 26), and can be trained on.
     Furnished,
 }
 
