@@ -8,7 +8,7 @@
 
 use rand::Rng;
 
-use crate::furniture::{FurnitureKind, Obstacle, block};
+use crate::furniture::{FurnitureKind, Obstacle, block, legs};
 
 /// A three-seat sofa: a back along one long edge, a seat block between two arms.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,14 +114,7 @@ pub fn table(size: &TableSize) -> Obstacle {
     let (x0, x1, y0, y1) = (-l / 2.0, l / 2.0, -w / 2.0, w / 2.0);
     let inset = 0.03;
     let mut boxes = vec![block([x0, x1], [y0, y1], [h - t, h])];
-    for (lx, ly) in [
-        (x0 + inset, y0 + inset),
-        (x1 - inset - leg, y0 + inset),
-        (x0 + inset, y1 - inset - leg),
-        (x1 - inset - leg, y1 - inset - leg),
-    ] {
-        boxes.push(block([lx, lx + leg], [ly, ly + leg], [0.0, h - t]));
-    }
+    boxes.extend(legs([x0 + inset, x1 - inset], [y0 + inset, y1 - inset], leg, h - t));
     Obstacle { name: "table".into(), kind: FurnitureKind::Table, boxes }
 }
 

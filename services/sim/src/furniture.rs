@@ -77,6 +77,12 @@ pub(crate) fn block(x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> Box3 {
     }
 }
 
+/// Four square legs of side `leg` in the inside corners of the rectangle `x` by `y`.
+pub(crate) fn legs(x: [f64; 2], y: [f64; 2], leg: f64, height: f64) -> [Box3; 4] {
+    [(x[0], y[0]), (x[1] - leg, y[0]), (x[0], y[1] - leg), (x[1] - leg, y[1] - leg)]
+        .map(|(lx, ly)| block([lx, lx + leg], [ly, ly + leg], [0.0, height]))
+}
+
 /// Chair dimensions (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChairSize {
@@ -117,9 +123,7 @@ pub fn chair(size: &ChairSize) -> Obstacle {
         block([x0, x1], [ys, ye], [h - seat_t, h]),
         block([x0, x1], [y0, ys], [h - seat_t, back_height]),
     ];
-    for (lx, ly) in [(x0, ys), (x1 - leg, ys), (x0, ye - leg), (x1 - leg, ye - leg)] {
-        boxes.push(block([lx, lx + leg], [ly, ly + leg], [0.0, h - seat_t]));
-    }
+    boxes.extend(legs([x0, x1], [ys, ye], leg, h - seat_t));
     Obstacle { name: "chair".into(), kind: FurnitureKind::Chair, boxes }
 }
 
