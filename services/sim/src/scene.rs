@@ -220,6 +220,23 @@ mod tests {
     }
 
     #[test]
+    fn furnished_rooms_draw_every_piece_of_the_catalogue() {
+        use FurnitureKind::*;
+        let kinds: Vec<FurnitureKind> = (0..40)
+            .flat_map(|seed| Scene::generate(Scenario::Furnished, seed).obstacles)
+            .map(|o| o.kind)
+            .collect();
+        for k in [Chair, LSofa, StraightSofa, Block, Table] {
+            assert!(kinds.contains(&k), "no {k:?} in 40 furnished rooms");
+        }
+        let long = (0..40)
+            .flat_map(|seed| Scene::generate(Scenario::Furnished, seed).obstacles)
+            .filter(|o| o.kind == Block && o.boxes[0].half[0] > 1.5)
+            .count();
+        assert!(long > 0, "no block over 3 m long in 40 furnished rooms");
+    }
+
+    #[test]
     fn scenario_names_parse() {
         for sc in Scenario::ALL {
             assert_eq!(sc.as_str().parse::<Scenario>().unwrap(), sc);
