@@ -56,6 +56,7 @@ impl Scenario {
             Scenario::MultiSofa => vec![LSofa, LSofa],
             Scenario::Mixed => vec![LSofa, Chair],
             Scenario::Furnished => {
+                // Blocks twice: they stand for ottomans, benches, cabinets and shelves.
                 let catalogue = [Chair, LSofa, StraightSofa, Block, Block, Table];
                 let n = rng.random_range(2..=3);
                 (0..n).map(|_| catalogue[rng.random_range(0..catalogue.len())]).collect()
@@ -217,6 +218,24 @@ mod tests {
             })
             .count();
         assert!(narrow > 5 && narrow < 95, "{narrow} of 100 scenes have a gap under 1 m");
+    }
+
+    #[test]
+    fn the_papers_scenes_are_the_ones_every_recorded_figure_was_measured_on() {
+        // Seed 7's start and first box centre, as the build before the furnished scenario made
+        // them: a new scenario must not shift the paper's random streams.
+        let want = [
+            (Scenario::Chair, [-4.3, -1.367293530057796], [0.32417597712097695, -0.06503730402355985]),
+            (Scenario::Sofa, [-4.3, 1.0860905163279275], [0.33974785005047975, 0.0662953112250218]),
+            (Scenario::MultiSofa, [1.3880774292894742, -4.3], [2.924248502154197, 0.44249311146442505]),
+            (Scenario::Mixed, [-4.3, 0.03440163575863621], [0.4424931114644245, -2.924248502154197]),
+        ];
+        for (sc, start, centre) in want {
+            let s = Scene::generate(sc, 7);
+            let c = s.obstacles[0].boxes[0].center;
+            assert!((s.start[0] - start[0]).abs() < 1e-12 && (s.start[1] - start[1]).abs() < 1e-12, "{sc}");
+            assert!((c[0] - centre[0]).abs() < 1e-12 && (c[1] - centre[1]).abs() < 1e-12, "{sc}: {c:?}");
+        }
     }
 
     #[test]
