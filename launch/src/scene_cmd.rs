@@ -14,8 +14,9 @@ use crate::Failure;
 /// Which scene: a generated scenario or a scene file.
 #[derive(clap::Args)]
 pub struct SceneArgs {
-    /// Scenario to generate: chair, sofa, multi-sofa, mixed, or furnished (two or three pieces
-    /// from a wider catalogue, for training beyond the paper's four).
+    /// Scenario to generate: chair, sofa, multi-sofa, mixed (the paper's four) or furnished (two
+    /// or three pieces from a wider catalogue: chairs, L-sofas, straight sofas, blocks up to 5 m,
+    /// tables).
     #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
     pub scenario: Option<Scenario>,
     /// Seed of the scenario's random layout and sizes.
