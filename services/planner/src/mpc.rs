@@ -187,13 +187,14 @@ impl Planner {
     fn follow_trail(&mut self, x0: [f64; 2], goal: [f64; 2]) {
         let reach = self.vmax * self.dt + 1e-3;
         let finite = x0.iter().all(|v| v.is_finite());
-        let from_last = self.trail.back().map(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]));
+        let mut from_last = self.trail.back().map(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]));
         if !finite || from_last.is_some_and(|d| d > reach) || self.goal != Some(goal) {
             self.trail.clear();
             (self.braked, self.retrace_left) = (0, 0);
+            from_last = None;
         }
         self.goal = Some(goal);
-        if finite && !self.trail.back().is_some_and(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]) < 1e-4) {
+        if finite && !from_last.is_some_and(|d| d < 1e-4) {
             self.trail.push_back(x0);
             if self.trail.len() > TRAIL_MAX {
                 self.trail.pop_front();
