@@ -358,6 +358,11 @@ pub struct PlannerConfig {
     /// the camera's view, unless a current ellipse covers their centre; 0 = memoryless, as in
     /// the paper.
     pub memory_steps: u32,
+    /// An ellipse older than `memory_steps` stays a barrier while the robot is within this
+    /// distance (m) of it, and is forgotten once the robot is farther: a robot driving past a
+    /// chair it no longer sees keeps its barrier beside it (the oracle's furnished collision,
+    /// docs/RESULTS.md, session 27). 0 turns it off.
+    pub memory_near_m: f64,
     /// Barrier slots in the QP: the nearest ellipses, current and remembered, up to this many.
     pub max_barriers: u32,
     /// Ellipses are grown by the robot radius plus this (m): the discrete barrier lets the
@@ -388,6 +393,7 @@ impl Default for PlannerConfig {
             guide_lookahead: 1.2,
             guide_kept_route_cost: 0.8,
             memory_steps: 15,
+            memory_near_m: 1.0,
             max_barriers: 12,
             clearance_m: 0.02,
         }
@@ -627,6 +633,7 @@ impl PlannerConfig {
         in_range("planner.guide_lookahead", self.guide_lookahead, 0.0, 20.0)?;
         in_range("planner.guide_kept_route_cost", self.guide_kept_route_cost, 0.1, 1.0)?;
         in_range_u("planner.memory_steps", self.memory_steps as u64, 0, 1000)?;
+        in_range("planner.memory_near_m", self.memory_near_m, 0.0, 10.0)?;
         in_range_u("planner.max_barriers", self.max_barriers as u64, 1, 64)?;
         in_range("planner.clearance_m", self.clearance_m, 0.0, 1.0)?;
         Ok(())

@@ -2,9 +2,9 @@
 //! shapes no scenario has (a U-shaped sectional, a desk with a return whose tops the camera
 //! cannot see, three obstacles where scenarios have two, a bench on legs between two ottomans,
 //! a tall bookshelf beside an armchair, a T-shaped table with two stools, a zig-zag modular
-//! sofa, a 5 m bookshelf along the way, two such shelves 2 m apart): it reaches the goal
-//! without touching any footprint, and its run writes the step pictures. Lockstep runs are
-//! deterministic. (launch/scenes/known-failures/ is not driven: it does not reach those yet.)
+//! sofa, a 5 m bookshelf along the way, two such shelves 2 m apart and 1.3 m apart, which it
+//! goes round): it reaches the goal without touching any footprint, and its run writes the step
+//! pictures. Lockstep runs are deterministic.
 
 use std::path::Path;
 use std::process::Command;
@@ -26,6 +26,7 @@ fn the_shipped_mixed_model_reaches_the_goal_in_unseen_furniture() {
         "zigzag-sofa",
         "shelf-along",
         "shelf-corridor-wide",
+        "shelf-corridor",
     ];
     for scene in scenes {
         // Removed when it goes out of scope, pass or fail.

@@ -71,12 +71,63 @@ pub struct Planner {
     m: usize,
     /// The ellipses of recent steps, newest last.
     memory: VecDeque<Vec<Ellipse>>,
+    /// Ellipses older than the memory, kept while the robot is near them and does not see
+    /// them, newest last.
+    near: Vec<Ellipse>,
+    /// Half the camera's horizontal field of view (rad) and its nearest range (m).
+    half_fov: f64,
+    range_min: f64,
     /// Where the robot has been in this trial, newest last (consecutive entries one step apart).
     trail: VecDeque<[f64; 2]>,
     goal: Option<[f64; 2]>,
     /// Braking fallbacks in a row, and retrace steps left.
     braked: u32,
     retrace_left: u32,
+}
+
+/// Whether the newer ellipse `c` stands for the older `e`: it covers `e`'s centre, and the robot
+/// is inside `c` only where it is inside `e` too.
+fn covers(c: &Ellipse, e: &Ellipse, x0: [f64; 2]) -> bool {
+    c.contains(e.center) && (!c.contains(x0) || e.contains(x0))
+}
+
+/// Adds the ellipses of one older step that no ellipse already in `ellipses` stands for.
+fn remember(ellipses: &mut Vec<Ellipse>, past: &[Ellipse], x0: [f64; 2]) {
+    let newer = ellipses.len();
+    for e in past {
+        if !ellipses[..newer].iter().any(|c| covers(c, e, x0)) {
+            ellipses.push(*e);
+        }
+    }
+}
+
+/// Whether `x0` is within `d` of the ellipse (inside it grown by `d` on both semi-axes).
+fn within(e: &Ellipse, x0: [f64; 2], d: f64) -> bool {
+    Ellipse { a: e.a + d, b: e.b + d, ..*e }.contains(x0)
+}
+
+/// What the camera sees from the robot's pose.
+struct View {
+    x0: [f64; 2],
+    heading: f64,
+    half_fov: f64,
+    range_min: f64,
+}
+
+impl View {
+    /// Whether the camera sees the ellipse's edge nearest the robot: the provider's output is
+    /// then the word on it, so a remembered ellipse it no longer serves there is dropped (a
+    /// stale 4 m set across a gap the robot drives towards would otherwise close the gap).
+    fn sees(&self, e: &Ellipse) -> bool {
+        let d2 = |p: &[f64; 2]| (p[0] - self.x0[0]).powi(2) + (p[1] - self.x0[1]).powi(2);
+        let Some(p) = e.boundary(32).into_iter().min_by(|a, b| d2(a).total_cmp(&d2(b))) else {
+            return false;
+        };
+        let (dx, dy) = (p[0] - self.x0[0], p[1] - self.x0[1]);
+        let off = (dy.atan2(dx) - self.heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        dx.hypot(dy) >= self.range_min && off.abs() <= self.half_fov
+    }
 }
 
 /// A 10 cm guide grid over the 10 m arena.
@@ -106,6 +157,9 @@ impl Planner {
             guide: Guide::new(cfg_guide_cells(), config.planner.guide_kept_route_cost),
             m,
             memory: VecDeque::new(),
+            near: Vec::new(),
+            half_fov: config.camera.hfov_deg.to_radians() / 2.0,
+            range_min: config.camera.range_min,
             trail: VecDeque::new(),
             goal: None,
             braked: 0,
@@ -132,7 +186,13 @@ impl Planner {
     pub fn plan(&mut self, robot: &RobotState, components: &[Component]) -> Plan {
         let x0 = robot.position.map(|v| v as f64);
         let goal = robot.goal.map(|v| v as f64);
+        self.follow_trail(x0, goal);
         let current = self.ellipses(components);
+        let near_m = self.cfg.memory_near_m;
+        let view =
+            View { x0, heading: robot.heading as f64, half_fov: self.half_fov, range_min: self.range_min };
+        let keep = |e: &Ellipse| within(e, x0, near_m) && !view.sees(e);
+        self.near.retain(keep);
         let mut ellipses = current.clone();
         // Remembered ellipses (obstacles out of view), newest first, each kept only when no
         // ellipse kept so far covers its centre: an obstacle seen for 15 steps leaves one copy,
@@ -141,27 +201,30 @@ impl Planner {
         // from going deeper, not out of a smaller obstacle within it (multi-sofa seed
         // 9,000,022 collided so).
         // Only newer ellipses replace an older one: those served together at one step (two
-        // wings of one L) are all kept (mixed seed 9,000,028: the oracle collided so).
+        // wings of one L) are all kept (mixed seed 9,000,028: the oracle collided so). The
+        // ellipses kept for being near come last, as the oldest.
         for past in self.memory.iter().rev() {
-            let newer = ellipses.len();
-            for e in past {
-                let covered = |c: &Ellipse| c.contains(e.center) && (!c.contains(x0) || e.contains(x0));
-                if !ellipses[..newer].iter().any(covered) {
-                    ellipses.push(*e);
-                }
-            }
+            remember(&mut ellipses, past, x0);
+        }
+        for e in self.near.iter().rev() {
+            remember(&mut ellipses, std::slice::from_ref(e), x0);
         }
         if self.cfg.memory_steps > 0 {
             self.memory.push_back(current);
             while self.memory.len() > self.cfg.memory_steps as usize {
-                self.memory.pop_front();
+                let Some(old) = self.memory.pop_front() else { break };
+                for e in old.into_iter().filter(|e| near_m > 0.0 && keep(e)) {
+                    self.near.retain(|n| !covers(&e, n, x0));
+                    self.near.push(e);
+                }
             }
+            let excess = self.near.len().saturating_sub(2 * self.m);
+            self.near.drain(..excess);
         }
         let gamma = match self.cfg.gamma_mode {
             GammaMode::Adaptive => adaptive_gamma(x0, &ellipses, &self.cfg),
             GammaMode::Fixed => self.cfg.gamma_fixed,
         };
-        self.follow_trail(x0, goal);
         if self.retrace_left > 0 {
             self.fallbacks += 1;
             return self.retrace(x0, goal, gamma, "retracing".into());
@@ -190,6 +253,7 @@ impl Planner {
         let mut from_last = self.trail.back().map(|p| (p[0] - x0[0]).hypot(p[1] - x0[1]));
         if !finite || from_last.is_some_and(|d| d > reach) || self.goal != Some(goal) {
             self.trail.clear();
+            self.near.clear();
             (self.braked, self.retrace_left) = (0, 0);
             from_last = None;
         }

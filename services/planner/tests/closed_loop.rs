@@ -183,7 +183,9 @@ fn the_guide_leads_out_of_a_concave_trap() {
 
 #[test]
 fn an_obstacle_that_left_the_view_stays_a_barrier_for_memory_steps() {
-    let config = Config::default();
+    // Without the memory of what is near (the next test).
+    let mut config = Config::default();
+    config.planner.memory_near_m = 0.0;
     let mut planner = Planner::new(&config);
     let robot = RobotState { position: [0.0, -1.0], goal: [0.0, 3.0], radius: 0.2, ..Default::default() };
     let seen = [Component { mean: [0.0, 0.0], cov: [0.05, 0.0, 0.05], weight: 1.0 }];
@@ -192,6 +194,7 @@ fn an_obstacle_that_left_the_view_stays_a_barrier_for_memory_steps() {
         assert_eq!(planner.plan(&robot, &[]).ellipses, 1, "remembered");
     }
     assert_eq!(planner.plan(&robot, &[]).ellipses, 0, "forgotten after memory_steps");
+    assert_eq!(planner.plan(&robot, &[]).ellipses, 0, "and stays forgotten");
     // A current ellipse over the remembered centre replaces it instead of doubling it.
     let mut planner = Planner::new(&config);
     planner.plan(&robot, &seen);
@@ -206,6 +209,55 @@ fn an_obstacle_that_left_the_view_stays_a_barrier_for_memory_steps() {
     ];
     assert_eq!(planner.plan(&robot, &wings).ellipses, 2);
     assert_eq!(planner.plan(&robot, &[]).ellipses, 2, "both wings remembered");
+}
+
+#[test]
+fn an_obstacle_near_the_robot_stays_a_barrier_past_memory_steps_until_the_robot_leaves_it() {
+    let config = Config::default();
+    let near = config.planner.memory_near_m;
+    assert!(near > 0.0, "on by default");
+    let mut planner = Planner::new(&config);
+    let mut robot = RobotState { position: [0.0, -1.0], goal: [0.0, 3.0], radius: 0.2, ..Default::default() };
+    let seen = [Component { mean: [0.0, 0.0], cov: [0.05, 0.0, 0.05], weight: 1.0 }];
+    let e = Ellipse::from_component(&seen[0], shared_types::chi2_2(config.ipc.rho), config.robot.radius);
+    assert!(-e.b - near < -1.0, "the case: the robot starts within memory_near_m of it");
+    // Seen for 20 steps: the near memory keeps one copy, not 20.
+    for _ in 0..20 {
+        assert_eq!(planner.plan(&robot, &seen).ellipses, 1);
+    }
+    for step in 0..3 * config.planner.memory_steps {
+        assert_eq!(planner.plan(&robot, &[]).ellipses, 1, "step {step}: near, so remembered");
+    }
+    // Backing away one step at a time (a longer move would start a new trial): remembered
+    // while within memory_near_m of its edge, forgotten beyond.
+    let step = config.robot.max_speed as f32 * config.run.dt as f32 * 0.9;
+    while robot.position[1] > -3.0 {
+        robot.position[1] -= step;
+        let d = -(robot.position[1] as f64) - e.b;
+        let expected = usize::from(d < near);
+        if (d - near).abs() > 2.0 * step as f64 {
+            assert_eq!(planner.plan(&robot, &[]).ellipses, expected, "{d:.2} m from its edge");
+        } else {
+            planner.plan(&robot, &[]);
+        }
+    }
+    // Coming back does not bring it back.
+    while robot.position[1] < -1.0 {
+        robot.position[1] += step;
+        assert_eq!(planner.plan(&robot, &[]).ellipses, 0, "forgotten once left");
+    }
+    // Near, but in view: the provider serves what the camera sees, so an ellipse it stopped
+    // serving is not kept past memory_steps.
+    let mut planner = Planner::new(&config);
+    // (Farther than the camera's nearest range from its edge, which it cannot see nearer.)
+    let facing = RobotState { position: [0.0, -1.3], heading: std::f32::consts::FRAC_PI_2, ..robot };
+    assert_eq!(planner.plan(&facing, &seen).ellipses, 1);
+    for _ in 0..config.planner.memory_steps {
+        assert_eq!(planner.plan(&facing, &[]).ellipses, 1, "remembered for memory_steps");
+    }
+    assert_eq!(planner.plan(&facing, &[]).ellipses, 0, "seen and not served: forgotten");
+    // Turning away from it does not bring it back either.
+    assert_eq!(planner.plan(&RobotState { heading: 0.0, ..facing }, &[]).ellipses, 0);
 }
 
 #[test]
@@ -240,7 +292,8 @@ fn a_remembered_obstacle_inside_an_ellipse_round_the_robot_stays_a_barrier() {
 fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
     // Obstacle A beside the robot, in view for memory_steps steps, then out of view; obstacle B
     // just ahead, on the way to the goal. The memory holds memory_steps copies of A, each nearer
-    // than B: kept apart, they fill every barrier slot and B is not a barrier at all.
+    // than B: kept apart, they fill every barrier slot and B is not a barrier at all. (A stays
+    // near the robot, so the memory of what is near keeps it past memory_steps.)
     let config = Config::default();
     let mut planner = Planner::new(&config);
     let robot = RobotState { position: [0.0, 0.0], goal: [4.0, 0.0], radius: 0.2, ..Default::default() };
@@ -257,9 +310,8 @@ fn remembered_copies_of_one_obstacle_never_push_a_current_one_out_of_the_qp() {
     let mut robot = robot;
     for step in 0..20 {
         let plan = planner.plan(&robot, &[b]);
-        // A once while any of its copies is remembered, and B.
-        let expected = if step < config.planner.memory_steps { 2 } else { 1 };
-        assert_eq!(plan.ellipses, expected, "step {step}");
+        // A once (remembered, near), and B.
+        assert_eq!(plan.ellipses, 2, "step {step}");
         // A plan (not a braking fallback) never predicts a position inside B...
         if plan.status != PlanStatus::Fallback {
             let min_h = plan.predicted.iter().map(|p| eb.h(*p)).fold(f64::INFINITY, f64::min);
