@@ -354,6 +354,10 @@ pub struct PlannerConfig {
     /// without hysteresis the shortest route can flip every step and the robot dither in place.
     /// 1 turns it off.
     pub guide_kept_route_cost: f64,
+    /// The carrot goes on along the A* path beyond `guide_lookahead`, up to this far (m),
+    /// while the straight line to it crosses no ellipse the robot is outside; at most
+    /// `guide_lookahead` turns it off.
+    pub guide_sight_m: f64,
     /// Ellipses of the last this many steps stay barriers (in the world frame) after they left
     /// the camera's view, unless a current ellipse covers their centre; 0 = memoryless, as in
     /// the paper.
@@ -392,6 +396,7 @@ impl Default for PlannerConfig {
             distance_epsilon: 0.1,
             guide_lookahead: 1.2,
             guide_kept_route_cost: 0.8,
+            guide_sight_m: 0.0,
             memory_steps: 15,
             memory_near_m: 1.0,
             max_barriers: 12,
@@ -632,6 +637,7 @@ impl PlannerConfig {
         in_range("planner.distance_epsilon", self.distance_epsilon, 1e-6, 10.0)?;
         in_range("planner.guide_lookahead", self.guide_lookahead, 0.0, 20.0)?;
         in_range("planner.guide_kept_route_cost", self.guide_kept_route_cost, 0.1, 1.0)?;
+        in_range("planner.guide_sight_m", self.guide_sight_m, 0.0, 20.0)?;
         in_range_u("planner.memory_steps", self.memory_steps as u64, 0, 1000)?;
         in_range("planner.memory_near_m", self.memory_near_m, 0.0, 10.0)?;
         in_range_u("planner.max_barriers", self.max_barriers as u64, 1, 64)?;

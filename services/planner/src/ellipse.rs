@@ -74,6 +74,17 @@ impl Ellipse {
         self.h(p) <= 0.0
     }
 
+    /// Whether the segment from `p0` to `p1` stays outside the ellipse.
+    pub fn misses(&self, p0: [f64; 2], p1: [f64; 2]) -> bool {
+        let ([x0, y0], [x1, y1]) = (self.local(p0), self.local(p1));
+        // In the frame where the ellipse is the unit disk: the segment's nearest point to 0.
+        let (u0, v0, du, dv) = (x0 / self.a, y0 / self.b, (x1 - x0) / self.a, (y1 - y0) / self.b);
+        let len2 = du * du + dv * dv;
+        let t = if len2 > 0.0 { (-(u0 * du + v0 * dv) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        let (u, v) = (u0 + t * du, v0 + t * dv);
+        u * u + v * v > 1.0
+    }
+
     pub fn area(&self) -> f64 {
         std::f64::consts::PI * self.a * self.b
     }
@@ -128,6 +139,29 @@ mod tests {
         let fx = (e.h([p[0] + d, p[1]]) - e.h([p[0] - d, p[1]])) / (2.0 * d);
         let fy = (e.h([p[0], p[1] + d]) - e.h([p[0], p[1] - d])) / (2.0 * d);
         assert!((g[0] - fx).abs() < 1e-6 && (g[1] - fy).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_segment_misses_an_ellipse_only_when_no_point_of_it_is_inside() {
+        let e = Ellipse { center: [1.0, 1.0], a: 1.0, b: 0.5, theta: 0.5, weight: 1.0 };
+        // Against dense samples of each segment.
+        let mut rng = 12345u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64 * 5.0 - 1.5
+        };
+        for _ in 0..500 {
+            let (p0, p1) = ([next(), next()], [next(), next()]);
+            if e.contains(p0) || e.contains(p1) {
+                assert!(!e.misses(p0, p1));
+                continue;
+            }
+            let hit = (0..=2000).any(|k| {
+                let t = k as f64 / 2000.0;
+                e.contains([p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1])])
+            });
+            assert_eq!(e.misses(p0, p1), !hit, "{p0:?} {p1:?}");
+        }
     }
 
     #[test]

@@ -35,6 +35,9 @@ pub(crate) struct Guide {
     kept_cost: f64,
     /// The previous step's carrot direction from the robot.
     last_dir: Option<[f64; 2]>,
+    /// The carrot may go on along the path up to this far (m) while the straight line to it
+    /// stays clear of every ellipse the robot is not inside (`planner.guide_sight_m`).
+    sight: f64,
 }
 
 #[derive(PartialEq)]
@@ -59,7 +62,7 @@ impl PartialOrd for Open {
 
 impl Guide {
     /// A grid of `cells` x `cells` over the arena; `kept_cost` in (0, 1] (1: no hysteresis).
-    pub fn new(cells: usize, kept_cost: f64) -> Self {
+    pub fn new(cells: usize, kept_cost: f64, sight: f64) -> Self {
         let n = cells * cells;
         Self {
             cells,
@@ -74,6 +77,7 @@ impl Guide {
             kept: vec![false; n],
             kept_cost,
             last_dir: None,
+            sight,
         }
     }
 
@@ -127,19 +131,65 @@ impl Guide {
             self.forget_route();
             return goal;
         };
-        let mut carrot = self.along(&path, x0, goal, end, lookahead);
+        let mut carrot = self.sighted(&path, x0, goal, end, lookahead, ellipses);
         let dir = [carrot[0] - x0[0], carrot[1] - x0[1]];
         let flipped = self.last_dir.is_some_and(|d| d[0] * dir[0] + d[1] * dir[1] < 0.0);
         if flipped && self.kept_cost < 1.0 && !self.route.is_empty() {
             self.mark_route();
             if let Some(kept) = self.search(start, end, self.kept_cost) {
-                carrot = self.along(&kept, x0, goal, end, lookahead);
+                carrot = self.sighted(&kept, x0, goal, end, lookahead, ellipses);
                 path = kept;
             }
         }
         self.route = path;
         self.last_dir = Some([carrot[0] - x0[0], carrot[1] - x0[1]]);
         carrot
+    }
+
+    /// The point `lookahead` metres along `path`, or farther along it, up to `sight` metres,
+    /// while the straight line from the robot to it crosses no ellipse the robot is outside.
+    fn sighted(
+        &self,
+        path: &[u32],
+        x0: [f64; 2],
+        goal: [f64; 2],
+        end: usize,
+        lookahead: f64,
+        ellipses: &[Ellipse],
+    ) -> [f64; 2] {
+        let near = self.along(path, x0, goal, end, lookahead);
+        if self.sight <= lookahead {
+            return near;
+        }
+        let clear = |p: [f64; 2]| ellipses.iter().all(|e| e.contains(x0) || e.misses(x0, p));
+        if near == goal || !clear(near) {
+            return near;
+        }
+        let mut best = near;
+        let mut prev = x0;
+        let mut gone = 0.0;
+        for &c in path.iter().rev().skip(1) {
+            let p = if c as usize == end { goal } else { self.centre(c as usize) };
+            let d = (p[0] - prev[0]).hypot(p[1] - prev[1]);
+            let next = if gone + d >= self.sight {
+                let t = (self.sight - gone) / d;
+                [prev[0] + t * (p[0] - prev[0]), prev[1] + t * (p[1] - prev[1])]
+            } else {
+                p
+            };
+            if gone + d > lookahead {
+                if !clear(next) {
+                    return best;
+                }
+                best = next;
+            }
+            if gone + d >= self.sight {
+                return best;
+            }
+            gone += d;
+            prev = p;
+        }
+        best
     }
 
     /// The point `lookahead` metres along `path` (cells from `end` back to the robot's).
@@ -284,7 +334,7 @@ mod tests {
     #[test]
     fn the_carrot_goes_round_a_wall_of_ellipses() {
         let wall = wall(0.0);
-        let mut g = Guide::new(100, 0.8);
+        let mut g = Guide::new(100, 0.8, 0.0);
         let c = g.carrot([0.0, -1.0], [0.0, 2.0], &wall, 1.2);
         // Straight ahead is blocked: the carrot leads sideways towards an end of the wall.
         assert!(c[0].abs() > 0.5, "{c:?}");
@@ -293,16 +343,36 @@ mod tests {
     }
 
     #[test]
+    fn the_carrot_goes_farther_while_the_robot_can_see_it() {
+        let (x0, goal) = ([0.0, -4.0], [0.0, 4.0]);
+        let dist = |c: [f64; 2]| (c[0] - x0[0]).hypot(c[1] - x0[1]);
+        // Nothing near the straight path: 1.2 m without sight, 3 m with it.
+        let aside = [Ellipse { center: [3.0, 0.0], a: 0.5, b: 0.5, theta: 0.0, weight: 1.0 }];
+        let c = Guide::new(100, 0.8, 0.0).carrot(x0, goal, &aside, 1.2);
+        assert!((dist(c) - 1.2).abs() < 0.1, "{c:?}");
+        let c = Guide::new(100, 0.8, 3.0).carrot(x0, goal, &aside, 1.2);
+        assert!((dist(c) - 3.0).abs() < 0.15, "{c:?}");
+        // Round a wall's end: farther than 1.2 m, and never behind the wall from the robot.
+        let wall = wall(0.0);
+        let (x0, goal) = ([0.0, -1.0], [0.0, 2.0]);
+        let near = Guide::new(100, 0.8, 0.0).carrot(x0, goal, &wall, 1.2);
+        let far = Guide::new(100, 0.8, 3.0).carrot(x0, goal, &wall, 1.2);
+        let dist = |c: [f64; 2]| (c[0] - x0[0]).hypot(c[1] - x0[1]);
+        assert!(dist(far) > dist(near) + 0.2, "{near:?} {far:?}");
+        assert!(wall.iter().all(|e| e.misses(x0, far)), "{far:?}");
+    }
+
+    #[test]
     fn the_route_keeps_its_side_until_the_other_is_clearly_shorter() {
         let (x0, goal) = ([0.0, -1.0], [0.0, 2.0]);
         // Shifted left, the way round the right end is shorter.
-        let mut g = Guide::new(100, 0.8);
+        let mut g = Guide::new(100, 0.8, 0.0);
         assert!(g.carrot(x0, goal, &wall(-0.3), 1.2)[0] > 0.5);
         // Shifted slightly right, the left is 6 % shorter: a guide without a route goes left,
         // this one stays right, and one without hysteresis follows the shorter side.
-        assert!(Guide::new(100, 0.8).carrot(x0, goal, &wall(0.1), 1.2)[0] < -0.5);
+        assert!(Guide::new(100, 0.8, 0.0).carrot(x0, goal, &wall(0.1), 1.2)[0] < -0.5);
         assert!(g.carrot(x0, goal, &wall(0.1), 1.2)[0] > 0.5, "kept the right");
-        let mut off = Guide::new(100, 1.0);
+        let mut off = Guide::new(100, 1.0, 0.0);
         off.carrot(x0, goal, &wall(-0.3), 1.2);
         assert!(off.carrot(x0, goal, &wall(0.1), 1.2)[0] < -0.5);
         // Shifted far right, the left is much shorter: the route switches.
@@ -314,7 +384,7 @@ mod tests {
 
     #[test]
     fn a_goal_walled_in_is_found_unreachable_by_the_flood_and_a_reachable_one_is_not() {
-        let mut g = Guide::new(100, 0.8);
+        let mut g = Guide::new(100, 0.8, 0.0);
         // A ring of circles round the goal at (3, 3): no free path in.
         let ring: Vec<Ellipse> = (0..16)
             .map(|k| {

@@ -154,7 +154,11 @@ impl Planner {
             qps,
             previous: None,
             fallbacks: 0,
-            guide: Guide::new(cfg_guide_cells(), config.planner.guide_kept_route_cost),
+            guide: Guide::new(
+                cfg_guide_cells(),
+                config.planner.guide_kept_route_cost,
+                config.planner.guide_sight_m,
+            ),
             m,
             memory: VecDeque::new(),
             near: Vec::new(),
