@@ -116,8 +116,8 @@ struct View {
 
 impl View {
     /// Whether the camera sees the ellipse's edge nearest the robot: the provider's output is
-    /// then the word on it, so a remembered ellipse it no longer serves there is dropped (a
-    /// stale 4 m set across a gap the robot drives towards would otherwise close the gap).
+    /// then the word on it, so an ellipse kept for being near that it no longer serves there
+    /// is dropped rather than outliving the memory.
     fn sees(&self, e: &Ellipse) -> bool {
         let d2 = |p: &[f64; 2]| (p[0] - self.x0[0]).powi(2) + (p[1] - self.x0[1]).powi(2);
         let Some(p) = e.boundary(32).into_iter().min_by(|a, b| d2(a).total_cmp(&d2(b))) else {
