@@ -75,6 +75,7 @@ pub fn run(a: Args) -> Result<(), Failure> {
         return Err(Failure::input(format!("--serve-weight must be in [0, 1), got {:?}", a.serve_weight)));
     }
     // A new serve weight is tried on a copy, so a failed calibration leaves the model as it was.
+    shared_types::files::sweep_stale_scratch("gmipc-calibrate-serve");
     let scratch = std::env::temp_dir().join(format!("gmipc-calibrate-serve-{}", std::process::id()));
     let driven = match a.serve_weight {
         Some(w) => {

@@ -33,6 +33,26 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     result
 }
 
+/// Removes the directories `{prefix}-{pid}` and `{prefix}-{pid}-...` under the system temp dir
+/// whose process is gone (Linux: no /proc/PID): a command killed by a signal never reaches its
+/// own clean-up, so the next one of its kind sweeps what it left.
+pub fn sweep_stale_scratch(prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let pid = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(prefix))
+            .and_then(|rest| rest.strip_prefix('-'))
+            .and_then(|rest| rest.split('-').next())
+            .and_then(|p| p.parse::<u32>().ok());
+        let Some(pid) = pid else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
+}
+
 /// A fresh directory under the system temp dir, named `{prefix}-{pid}-{n}`, removed with
 /// everything in it when dropped: tests and commands leave nothing behind on any path out,
 /// a failed assertion or an early return included.
@@ -95,6 +115,25 @@ mod tests {
         drop(a);
         assert!(!kept.exists());
         assert!(b.is_dir());
+    }
+
+    #[test]
+    fn a_scratch_dir_of_a_process_that_is_gone_is_swept_and_a_live_ones_is_kept() {
+        let tmp = std::env::temp_dir();
+        // pid_max is at most 2^22 on Linux, so no process has this pid.
+        let dead = tmp.join("gmipc-sweep-test-4000000000");
+        let dead_n = tmp.join("gmipc-sweep-test-4000000001-3");
+        let live = tmp.join(format!("gmipc-sweep-test-{}", std::process::id()));
+        let other = tmp.join("gmipc-sweep-test-notapid");
+        for d in [&dead, &dead_n, &live, &other] {
+            std::fs::create_dir_all(d.join("sub")).unwrap();
+        }
+        sweep_stale_scratch("gmipc-sweep-test");
+        assert!(!dead.exists() && !dead_n.exists(), "the dead processes' dirs are gone");
+        assert!(live.is_dir() && other.is_dir(), "a live process's dir and a foreign name are kept");
+        for d in [&live, &other] {
+            let _ = std::fs::remove_dir_all(d);
+        }
     }
 
     #[test]
