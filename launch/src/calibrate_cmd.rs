@@ -16,9 +16,7 @@ pub struct Args {
     /// The model (.safetensors) whose sidecar gets the new scale.
     #[arg(long, value_name = "MODEL.safetensors")]
     model: PathBuf,
-    /// chair, sofa, multi-sofa, mixed (the paper's four) or furnished (two or three pieces from a
-    /// wider catalogue: chairs, L-sofas, straight sofas, blocks up to 5 m, tables).
-    #[arg(long)]
+    #[arg(long, help = crate::scene_cmd::SCENARIO_HELP)]
     scenario: Scenario,
     /// Closed-loop trials per round (two threads).
     #[arg(long, default_value_t = 40)]

@@ -34,9 +34,7 @@ pub struct EvalArgs {
     /// A GM-IPC model file (.safetensors), or em, or oracle.
     #[arg(long)]
     model: String,
-    /// chair, sofa, multi-sofa, mixed (the paper's four) or furnished (two or three pieces from a
-    /// wider catalogue: chairs, L-sofas, straight sofas, blocks up to 5 m, tables).
-    #[arg(long)]
+    #[arg(long, help = crate::scene_cmd::SCENARIO_HELP)]
     scenario: Scenario,
     #[arg(long, default_value_t = 20)]
     trials: usize,

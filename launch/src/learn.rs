@@ -26,9 +26,7 @@ const SLOT_SERVE_WEIGHT: f64 = 0.25;
 
 #[derive(clap::Args)]
 pub struct DatagenArgs {
-    /// chair, sofa, multi-sofa, mixed (the paper's four) or furnished (two or three pieces from a
-    /// wider catalogue: chairs, L-sofas, straight sofas, blocks up to 5 m, tables).
-    #[arg(long)]
+    #[arg(long, help = crate::scene_cmd::SCENARIO_HELP)]
     scenario: Scenario,
     /// Training trials; validation and calibration get a fifth as many each (at least 2).
     #[arg(long)]

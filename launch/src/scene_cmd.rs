@@ -11,13 +11,14 @@ use shared_types::{ARENA_HALF, Config};
 
 use crate::Failure;
 
+/// The `--scenario` help of every command that takes one.
+pub(crate) const SCENARIO_HELP: &str = "chair, sofa, multi-sofa, mixed (the paper's four) or furnished (two or \
+    three pieces from a wider catalogue: chairs, L-sofas, straight sofas, blocks up to 5 m, tables)";
+
 /// Which scene: a generated scenario or a scene file.
 #[derive(clap::Args)]
 pub struct SceneArgs {
-    /// Scenario to generate: chair, sofa, multi-sofa, mixed (the paper's four) or furnished (two
-    /// or three pieces from a wider catalogue: chairs, L-sofas, straight sofas, blocks up to 5 m,
-    /// tables).
-    #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
+    #[arg(long, required_unless_present = "scene", conflicts_with = "scene", help = SCENARIO_HELP)]
     pub scenario: Option<Scenario>,
     /// Seed of the scenario's random layout and sizes.
     #[arg(long, default_value_t = 0)]

@@ -91,14 +91,17 @@ impl Ellipse {
 
     /// `n` points on the boundary, evenly spaced in angle (for drawing it).
     pub fn boundary(&self, n: usize) -> Vec<[f64; 2]> {
+        self.boundary_points(n).collect()
+    }
+
+    /// The points of `boundary`, without collecting them (the planner tests them every step).
+    pub fn boundary_points(&self, n: usize) -> impl Iterator<Item = [f64; 2]> + '_ {
         let (s, co) = self.theta.sin_cos();
-        (0..n)
-            .map(|k| {
-                let t = k as f64 / n as f64 * std::f64::consts::TAU;
-                let (x, y) = (self.a * t.cos(), self.b * t.sin());
-                [self.center[0] + co * x - s * y, self.center[1] + s * x + co * y]
-            })
-            .collect()
+        (0..n).map(move |k| {
+            let t = k as f64 / n as f64 * std::f64::consts::TAU;
+            let (x, y) = (self.a * t.cos(), self.b * t.sin());
+            [self.center[0] + co * x - s * y, self.center[1] + s * x + co * y]
+        })
     }
 }
 

@@ -40,6 +40,11 @@ pub(crate) struct Guide {
     sight: f64,
 }
 
+/// The point a fraction `t` of the way from `a` to `b`.
+fn lerp(a: [f64; 2], b: [f64; 2], t: f64) -> [f64; 2] {
+    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+}
+
 #[derive(PartialEq)]
 struct Open {
     f: f64,
@@ -168,15 +173,9 @@ impl Guide {
         let mut best = near;
         let mut prev = x0;
         let mut gone = 0.0;
-        for &c in path.iter().rev().skip(1) {
-            let p = if c as usize == end { goal } else { self.centre(c as usize) };
+        for p in self.vertices(path, end, goal) {
             let d = (p[0] - prev[0]).hypot(p[1] - prev[1]);
-            let next = if gone + d >= self.sight {
-                let t = (self.sight - gone) / d;
-                [prev[0] + t * (p[0] - prev[0]), prev[1] + t * (p[1] - prev[1])]
-            } else {
-                p
-            };
+            let next = if gone + d >= self.sight { lerp(prev, p, (self.sight - gone) / d) } else { p };
             if gone + d > lookahead {
                 if !clear(next) {
                     return best;
@@ -192,16 +191,28 @@ impl Guide {
         best
     }
 
+    /// The path's points from the robot's cell on (not including it): cell centres, the goal
+    /// itself for its cell.
+    fn vertices<'a>(
+        &'a self,
+        path: &'a [u32],
+        end: usize,
+        goal: [f64; 2],
+    ) -> impl Iterator<Item = [f64; 2]> + 'a {
+        path.iter()
+            .rev()
+            .skip(1)
+            .map(move |&c| if c as usize == end { goal } else { self.centre(c as usize) })
+    }
+
     /// The point `lookahead` metres along `path` (cells from `end` back to the robot's).
     fn along(&self, path: &[u32], x0: [f64; 2], goal: [f64; 2], end: usize, lookahead: f64) -> [f64; 2] {
         let mut prev = x0;
         let mut left = lookahead;
-        for &c in path.iter().rev().skip(1) {
-            let p = if c as usize == end { goal } else { self.centre(c as usize) };
+        for p in self.vertices(path, end, goal) {
             let d = (p[0] - prev[0]).hypot(p[1] - prev[1]);
             if d >= left {
-                let t = left / d;
-                return [prev[0] + t * (p[0] - prev[0]), prev[1] + t * (p[1] - prev[1])];
+                return lerp(prev, p, left / d);
             }
             left -= d;
             prev = p;

@@ -120,7 +120,7 @@ impl View {
     /// is dropped rather than outliving the memory.
     fn sees(&self, e: &Ellipse) -> bool {
         let d2 = |p: &[f64; 2]| (p[0] - self.x0[0]).powi(2) + (p[1] - self.x0[1]).powi(2);
-        let Some(p) = e.boundary(32).into_iter().min_by(|a, b| d2(a).total_cmp(&d2(b))) else {
+        let Some(p) = e.boundary_points(32).min_by(|a, b| d2(a).total_cmp(&d2(b))) else {
             return false;
         };
         let (dx, dy) = (p[0] - self.x0[0], p[1] - self.x0[1]);
