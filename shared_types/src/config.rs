@@ -225,6 +225,13 @@ pub enum MapSource {
     /// and a cell whose floor is seen this frame with nothing on it is forgotten by the map
     /// memory: free space seen clears what earlier frames left there.
     Surfaces,
+    /// Boxes this frame; the memory keeps only what depth says is there, as occupancy mapping
+    /// does with log-odds: a cell with a return above `floor_height` inside a box is a hit, a
+    /// cell whose floor is seen with no return above it (box or not) a miss. A remembered cell
+    /// needs positive odds and a hit within the windows, so the floor inside earlier frames'
+    /// jittered boxes (the smear round furniture) is never remembered, and a surface seen
+    /// through is forgotten.
+    Evidence,
 }
 
 /// The perception settings that shape the occupancy map a network reads: a model is served on
@@ -269,6 +276,7 @@ impl MapSource {
         match self {
             MapSource::Boxes => "boxes",
             MapSource::Surfaces => "surfaces",
+            MapSource::Evidence => "evidence",
         }
     }
 }

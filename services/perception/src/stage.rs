@@ -5,7 +5,7 @@ use gpu_kernels::Compute;
 use gpu_kernels::raster::{occupancy_from_counts, rasterize_cpu};
 use rand::SeedableRng;
 use shared_types::config::{Config, MapSource, PerceptionConfig};
-use shared_types::heights::height_code;
+use shared_types::heights::{FLOOR_ONLY, height_code};
 use shared_types::{CloudHeader, GridSpec, OccupancyHeader, Point, Stamp, Validate};
 
 use crate::boxfit::{DetectedBox, drop_unsupported, fit_box};
@@ -57,9 +57,11 @@ pub struct Perception {
     tallest: Vec<f32>,
     touched: Vec<usize>,
     counts: Vec<u32>,
-    /// Surfaces maps: this frame's floor returns per cell, and the cells seen free.
+    /// Surfaces and evidence maps: this frame's floor (and, for evidence, above-floor) returns
+    /// per cell, and the cells seen free.
     floor_xy: Vec<[f32; 2]>,
     floor_counts: Vec<u32>,
+    above_counts: Vec<u32>,
     seen_free: Vec<u8>,
     memory: MapMemory,
 }
@@ -76,9 +78,19 @@ struct MapMemory {
     code: Vec<u8>,
     any: u64,
     confirmed: u64,
+    /// Evidence maps: each cell's log-odds of being occupied (0 unknown).
+    odds: Vec<f32>,
 }
 
 const NEVER: u64 = u64::MAX;
+
+/// Log-odds of a hit (p 0.7) and a miss (p 0.4), and their bounds: one hit is undone by three
+/// frames of bare floor, a face seen for a second by about ten (the bound keeps a long-seen
+/// surface forgettable).
+const HIT: f32 = 0.85;
+const MISS: f32 = -0.4;
+const ODDS_MIN: f32 = -2.0;
+const ODDS_MAX: f32 = 3.5;
 
 impl MapMemory {
     /// A cell seen in the last `any` frames stays, and one seen twice in the last `confirmed`.
@@ -91,6 +103,52 @@ impl MapMemory {
             code: vec![0; cells],
             any: any as u64,
             confirmed: confirmed as u64,
+            odds: vec![0.0; cells],
+        }
+    }
+
+    fn start(&mut self, trial: u64, seq: u64) {
+        if self.trial != Some(trial) || seq < self.last_seq {
+            self.last.fill(NEVER);
+            self.prev.fill(NEVER);
+            self.code.fill(0);
+            self.odds.fill(0.0);
+        }
+        self.trial = Some(trial);
+        self.last_seq = seq;
+    }
+
+    /// The evidence map's memory (MapSource::Evidence): a cell of `cells` holding a return above
+    /// the floor is a hit, one marked in `bare` (floor seen, nothing above it) a miss. A cell
+    /// not in this frame's map is shown while its odds are positive and its last hit is within
+    /// `any` frames, or its last two within `confirmed`. Floor-only cells of this frame's map
+    /// are shown this frame only.
+    fn merge_evidence(&mut self, trial: u64, seq: u64, cells: &mut [u8], bare: &[u8]) {
+        if self.last.len() != cells.len() || bare.len() != cells.len() {
+            return;
+        }
+        self.start(trial, seq);
+        let within = |stamp: u64, window: u64| stamp != NEVER && seq - stamp < window;
+        for (i, c) in cells.iter_mut().enumerate() {
+            let hit = *c > FLOOR_ONLY;
+            if hit {
+                self.odds[i] = (self.odds[i] + HIT).min(ODDS_MAX);
+                if self.last[i] != seq {
+                    self.prev[i] = self.last[i];
+                    self.last[i] = seq;
+                }
+                self.code[i] = self.code[i].max(*c);
+            } else if bare[i] != 0 {
+                self.odds[i] = (self.odds[i] + MISS).max(ODDS_MIN);
+                if self.odds[i] <= 0.0 {
+                    (self.last[i], self.prev[i], self.code[i]) = (NEVER, NEVER, 0);
+                }
+            }
+            let remembered = self.odds[i] > 0.0
+                && (within(self.last[i], self.any) || within(self.prev[i], self.confirmed));
+            if remembered {
+                *c = (*c).max(self.code[i]);
+            }
         }
     }
 
@@ -102,11 +160,7 @@ impl MapMemory {
         if self.last.len() != cells.len() {
             return;
         }
-        if self.trial != Some(trial) || seq < self.last_seq {
-            self.last.fill(NEVER);
-            self.prev.fill(NEVER);
-            self.code.fill(0);
-        }
+        self.start(trial, seq);
         if let Some(free) = seen_free.filter(|f| f.len() == cells.len()) {
             for (((f, last), prev), code) in
                 free.iter().zip(&mut self.last).zip(&mut self.prev).zip(&mut self.code)
@@ -116,8 +170,6 @@ impl MapMemory {
                 }
             }
         }
-        self.trial = Some(trial);
-        self.last_seq = seq;
         let within = |stamp: u64, window: u64| stamp != NEVER && seq - stamp < window;
         for (((c, last), prev), code) in
             cells.iter_mut().zip(&mut self.last).zip(&mut self.prev).zip(&mut self.code)
@@ -156,6 +208,7 @@ impl Perception {
             counts: vec![0; grid.len()],
             floor_xy: Vec::new(),
             floor_counts: Vec::new(),
+            above_counts: Vec::new(),
             seen_free: Vec::new(),
             memory: MapMemory::new(
                 config.perception.memory_frames,
@@ -282,20 +335,21 @@ impl Perception {
         clock.lap(&mut r.phase_ns[5]);
         self.mark_heights(cells);
         clock.lap(&mut r.phase_ns[6]);
-        let seen_free = if surfaces {
-            self.floor_xy.clear();
-            self.floor_xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
-            self.floor_counts.resize(self.grid.len(), 0);
-            self.seen_free.resize(self.grid.len(), 0);
-            rasterize_cpu(&self.grid, &self.floor_xy, &mut self.floor_counts);
-            for ((f, &n), &c) in self.seen_free.iter_mut().zip(&self.floor_counts).zip(cells.iter()) {
-                *f = u8::from(n > 0 && c == 0);
-            }
-            Some(&self.seen_free[..])
+        if self.cfg.map == MapSource::Evidence {
+            self.mark_bare(true);
+            self.memory.merge_evidence(header.trace.trial, header.trace.seq, cells, &self.seen_free);
         } else {
-            None
-        };
-        self.memory.merge(header.trace.trial, header.trace.seq, cells, seen_free);
+            let seen_free = if surfaces {
+                self.mark_bare(false);
+                for (f, &c) in self.seen_free.iter_mut().zip(cells.iter()) {
+                    *f &= u8::from(c == 0);
+                }
+                Some(&self.seen_free[..])
+            } else {
+                None
+            };
+            self.memory.merge(header.trace.trial, header.trace.seq, cells, seen_free);
+        }
         r.occupied_cells = cells.iter().filter(|&&c| c != 0).count();
         clock.lap(&mut r.phase_ns[7]);
         r
@@ -303,6 +357,29 @@ impl Perception {
 }
 
 impl Perception {
+    /// `seen_free`: the cells with a floor return this frame and, when `alone`, no return above
+    /// the floor (a box or not).
+    fn mark_bare(&mut self, alone: bool) {
+        let n = self.grid.len();
+        self.floor_xy.clear();
+        self.floor_xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
+        self.floor_counts.resize(n, 0);
+        self.seen_free.resize(n, 0);
+        rasterize_cpu(&self.grid, &self.floor_xy, &mut self.floor_counts);
+        for (f, &k) in self.seen_free.iter_mut().zip(&self.floor_counts) {
+            *f = u8::from(k > 0);
+        }
+        if alone {
+            self.floor_xy.clear();
+            self.floor_xy.extend(self.obstacle_pts.iter().map(|p| [p[0], p[1]]));
+            self.above_counts.resize(n, 0);
+            rasterize_cpu(&self.grid, &self.floor_xy, &mut self.above_counts);
+            for (f, &k) in self.seen_free.iter_mut().zip(&self.above_counts) {
+                *f &= u8::from(k == 0);
+            }
+        }
+    }
+
     /// Writes into each occupied cell of `cells` the height code of its tallest y-hat return
     /// (shared_types::heights). CPU work over the y-hat points only: `tallest` stays all
     /// -inf between frames, and only the cells written are reset.
@@ -405,6 +482,56 @@ mod tests {
         assert_eq!(merged(&mut m, 1, 4, [0; 3]), [0; 3]);
         // Another trial sees nothing of this one.
         assert_eq!(merged(&mut m, 2, 5, [0; 3]), [0; 3]);
+    }
+
+    /// This frame's evidence map after `merge_evidence`, `bare` marking the cells whose floor
+    /// was seen with nothing above it.
+    fn evidence<const N: usize>(m: &mut MapMemory, seq: u64, mut cells: [u8; N], bare: [u8; N]) -> [u8; N] {
+        m.merge_evidence(1, seq, &mut cells, &bare);
+        cells
+    }
+
+    #[test]
+    fn an_evidence_map_remembers_surfaces_and_never_the_floor_inside_a_box() {
+        // Any cell 2 frames, one seen twice 6.
+        let mut m = MapMemory::new(2, 6, 3);
+        // Cell 0 a surface (40 cm), cell 1 floor inside a box (code 3), cell 2 nothing.
+        assert_eq!(evidence(&mut m, 0, [41, 3, 0], [0; 3]), [41, 3, 0]);
+        // The floor cell is this frame's only; the surface stays through a missed frame.
+        assert_eq!(evidence(&mut m, 1, [0; 3], [0; 3]), [41, 0, 0]);
+        assert_eq!(evidence(&mut m, 2, [0; 3], [0; 3]), [0; 3]);
+        // Seen twice, it stays for the long window, out of view.
+        evidence(&mut m, 3, [41, 3, 0], [0; 3]);
+        evidence(&mut m, 4, [41, 0, 0], [0; 3]);
+        assert_eq!(evidence(&mut m, 8, [0; 3], [0; 3]), [41, 0, 0]);
+        // The first of the two (step 3) is now 6 frames old.
+        assert_eq!(evidence(&mut m, 9, [0; 3], [0; 3]), [0; 3]);
+        // Another trial starts from nothing.
+        let mut cells = [0u8; 3];
+        m.merge_evidence(2, 11, &mut cells, &[0; 3]);
+        assert_eq!(cells, [0; 3]);
+    }
+
+    #[test]
+    fn a_surface_whose_floor_is_seen_bare_is_forgotten_sooner_the_fewer_times_it_was_hit() {
+        let mut m = MapMemory::new(100, 100, 2);
+        // Cell 0 hit once, cell 1 three times.
+        evidence(&mut m, 0, [41, 41], [0; 2]);
+        evidence(&mut m, 1, [0, 41], [0; 2]);
+        evidence(&mut m, 2, [0, 41], [0; 2]);
+        let mut gone = [None; 2];
+        for seq in 3..20 {
+            let map = evidence(&mut m, seq, [0; 2], [1; 2]);
+            for (g, &c) in gone.iter_mut().zip(&map) {
+                if c == 0 && g.is_none() {
+                    *g = Some(seq - 2);
+                }
+            }
+        }
+        // Bare frames until forgotten: 0.85 - 3 x 0.4 < 0 and 2.55 - 7 x 0.4 < 0.
+        assert_eq!(gone, [Some(3), Some(7)]);
+        // Forgotten means forgotten: a later hit starts from no odds and the height of now.
+        assert_eq!(evidence(&mut m, 20, [20, 0], [0; 2]), [20, 0]);
     }
 
     #[test]

@@ -343,6 +343,90 @@ fn floor_seen_where_an_obstacle_was_clears_it_from_a_surfaces_map_only() {
     }
 }
 
+fn evidence_maps(mut config: Config) -> Config {
+    config.perception.map = shared_types::config::MapSource::Evidence;
+    config
+}
+
+#[test]
+fn an_evidence_map_remembers_only_surfaces_and_a_boxes_map_also_the_floor_in_old_boxes() {
+    // Errors on: jittered boxes are what smear the floor round furniture.
+    let config = Config::default();
+    let g = config.grid.spec();
+    let all = frames(&config, 0..3);
+    let (mut smear, mut remembered) = (0usize, 0usize);
+    for run in all.chunks(4) {
+        for (cfg, evidence) in [(config.clone(), false), (evidence_maps(config.clone()), true)] {
+            let mut p = cpu_perception(&cfg);
+            let mut map = vec![0u8; g.len()];
+            for f in run {
+                p.step(&f.header, &f.points, &mut map);
+            }
+            // This frame alone, as a perception without memory sees it.
+            let last = run.last().unwrap();
+            let mut now = vec![0u8; g.len()];
+            cpu_perception(&cfg).step(&last.header, &last.points, &mut now);
+            for i in (0..g.len()).filter(|&i| map[i] != 0 && now[i] == 0) {
+                let floor = map[i] <= shared_types::heights::FLOOR_ONLY;
+                if !evidence {
+                    smear += usize::from(floor);
+                    continue;
+                }
+                remembered += 1;
+                assert!(!floor, "an evidence map remembered a floor-only cell");
+                let c = [
+                    g.origin[0] as f64 + ((i % g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+                    g.origin[1] as f64 + ((i / g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+                ];
+                let d = last.scene.obstacles.iter().map(|o| o.distance(c)).fold(f64::INFINITY, f64::min);
+                assert!(
+                    d <= 0.75 * g.cell_size as f64 + 0.15,
+                    "remembered cell at {c:?} is {d} m from every obstacle"
+                );
+            }
+        }
+    }
+    assert!(
+        smear > 0 && remembered > 0,
+        "{smear} floor cells in the boxes memory, {remembered} surfaces in the evidence one"
+    );
+}
+
+#[test]
+fn floor_seen_bare_for_three_frames_clears_a_surface_seen_once_from_an_evidence_map() {
+    let mut config = evidence_maps(Config::default());
+    config.perception.errors = false;
+    let g = config.grid.spec();
+    let f = frames(&config, 1..2).into_iter().find(|f| f.hits.iter().any(|&h| h > 50)).unwrap();
+    let mut p = cpu_perception(&config);
+    let mut first = vec![0u8; g.len()];
+    p.step(&f.header, &f.points, &mut first);
+    let surfaces: Vec<usize> =
+        (0..g.len()).filter(|&i| first[i] > shared_types::heights::FLOOR_ONLY).collect();
+    assert!(!surfaces.is_empty());
+    // Then bare floor at the centre of every marked cell (as in the surfaces test above).
+    let mut header = f.header;
+    header.camera = shared_types::CameraPose { position: [0.0, 0.0, 0.4], yaw: 0.0 };
+    let floor: Vec<Point> = (0..g.len())
+        .filter(|&i| first[i] != 0)
+        .map(|i| {
+            let x = g.origin[0] + ((i % g.cells_x as usize) as f32 + 0.5) * g.cell_size;
+            let y = g.origin[1] + ((i / g.cells_x as usize) as f32 + 0.5) * g.cell_size;
+            Point { x: -y, y: 0.4, z: x, pixel: 0 }
+        })
+        .collect();
+    let mut left = Vec::new();
+    for _ in 0..3 {
+        header.trace.seq += 1;
+        let mut map = vec![0u8; g.len()];
+        p.step(&header, &floor, &mut map);
+        left.push((0..g.len()).filter(|&i| map[i] != 0).count());
+    }
+    // Frame 1 still shows exactly the surfaces (the floor in the first frame's boxes is gone),
+    // frame 2 too (odds 0.85 - 0.8 > 0), frame 3 nothing.
+    assert_eq!(left, [surfaces.len(), surfaces.len(), 0]);
+}
+
 #[test]
 fn each_cell_carries_the_height_of_the_furniture_it_shows() {
     let mut config = surfaces(Config::default());
