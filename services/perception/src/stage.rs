@@ -57,9 +57,9 @@ pub struct Perception {
     tallest: Vec<f32>,
     touched: Vec<usize>,
     counts: Vec<u32>,
-    /// Surfaces and evidence maps: this frame's floor (and, for evidence, above-floor) returns
-    /// per cell, and the cells seen free.
-    floor_xy: Vec<[f32; 2]>,
+    /// Surfaces and evidence maps: the (x, y) of this frame's floor returns, then (evidence) of
+    /// its above-floor ones, their counts per cell, and the cells seen free.
+    xy: Vec<[f32; 2]>,
     floor_counts: Vec<u32>,
     above_counts: Vec<u32>,
     seen_free: Vec<u8>,
@@ -206,7 +206,7 @@ impl Perception {
             tallest: vec![f32::NEG_INFINITY; grid.len()],
             touched: Vec::new(),
             counts: vec![0; grid.len()],
-            floor_xy: Vec::new(),
+            xy: Vec::new(),
             floor_counts: Vec::new(),
             above_counts: Vec::new(),
             seen_free: Vec::new(),
@@ -361,19 +361,19 @@ impl Perception {
     /// the floor (a box or not).
     fn mark_bare(&mut self, alone: bool) {
         let n = self.grid.len();
-        self.floor_xy.clear();
-        self.floor_xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
+        self.xy.clear();
+        self.xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
         self.floor_counts.resize(n, 0);
         self.seen_free.resize(n, 0);
-        rasterize_cpu(&self.grid, &self.floor_xy, &mut self.floor_counts);
+        rasterize_cpu(&self.grid, &self.xy, &mut self.floor_counts);
         for (f, &k) in self.seen_free.iter_mut().zip(&self.floor_counts) {
             *f = u8::from(k > 0);
         }
         if alone {
-            self.floor_xy.clear();
-            self.floor_xy.extend(self.obstacle_pts.iter().map(|p| [p[0], p[1]]));
+            self.xy.clear();
+            self.xy.extend(self.obstacle_pts.iter().map(|p| [p[0], p[1]]));
             self.above_counts.resize(n, 0);
-            rasterize_cpu(&self.grid, &self.floor_xy, &mut self.above_counts);
+            rasterize_cpu(&self.grid, &self.xy, &mut self.above_counts);
             for (f, &k) in self.seen_free.iter_mut().zip(&self.above_counts) {
                 *f &= u8::from(k == 0);
             }
