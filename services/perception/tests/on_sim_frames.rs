@@ -5,7 +5,7 @@ use gmipc_perception::{DetectedBox, Perception};
 use gmipc_sim::{Scenario, Scene, Simulator};
 use gpu_kernels::Compute;
 use shared_types::config::{ComputePolicy, Config};
-use shared_types::{CloudHeader, Point};
+use shared_types::{CloudHeader, GridSpec, Point};
 
 struct Sample {
     header: CloudHeader,
@@ -40,6 +40,26 @@ fn frames(config: &Config, seeds: std::ops::Range<u64>) -> Vec<Sample> {
         }
     }
     out
+}
+
+/// The centre of cell `i` of `g` (world, m).
+fn centre(g: &GridSpec, i: usize) -> [f64; 2] {
+    [
+        g.origin[0] as f64 + ((i % g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+        g.origin[1] as f64 + ((i / g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
+    ]
+}
+
+/// One floor return at the centre of each of `cells`, as a camera at the origin looking along
+/// +x sees it: world (x, y, 0) is camera (-y, 0.4, x).
+fn bare_floor_at(g: &GridSpec, cells: impl Iterator<Item = usize>) -> Vec<Point> {
+    cells
+        .map(|i| {
+            let x = g.origin[0] + ((i % g.cells_x as usize) as f32 + 0.5) * g.cell_size;
+            let y = g.origin[1] + ((i / g.cells_x as usize) as f32 + 0.5) * g.cell_size;
+            Point { x: -y, y: 0.4, z: x, pixel: 0 }
+        })
+        .collect()
 }
 
 fn cpu_perception(config: &Config) -> Perception {
@@ -293,10 +313,7 @@ fn a_surfaces_map_holds_the_obstacles_faces_and_not_the_floor_in_their_boxes() {
             assert_eq!(x, y, "heights of one cell differ between the maps");
             // A returned surface lies on an obstacle: the cell centre is within its half
             // diagonal plus the depth noise of a far return (up to about 0.15 m) of a footprint.
-            let c = [
-                g.origin[0] as f64 + ((i % g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
-                g.origin[1] as f64 + ((i / g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
-            ];
+            let c = centre(&g, i);
             let d = f.scene.obstacles.iter().map(|o| o.distance(c)).fold(f64::INFINITY, f64::min);
             assert!(d <= 0.75 * g.cell_size as f64 + 0.15, "cell at {c:?} is {d} m from every obstacle");
         }
@@ -318,19 +335,11 @@ fn floor_seen_where_an_obstacle_was_clears_it_from_a_surfaces_map_only() {
         p.step(&f.header, &f.points, &mut first);
         let occupied: Vec<usize> = (0..g.len()).filter(|&i| first[i] != 0).collect();
         assert!(!occupied.is_empty());
-        // The next frame sees bare floor at the centre of every cell the first one marked: a
-        // camera at the origin looking along +x, so world (x, y, 0) is camera (-y, 0.4, x).
+        // The next frame sees bare floor at the centre of every cell the first one marked.
         let mut header = f.header;
         header.trace.seq += 1;
         header.camera = shared_types::CameraPose { position: [0.0, 0.0, 0.4], yaw: 0.0 };
-        let floor: Vec<Point> = occupied
-            .iter()
-            .map(|&i| {
-                let x = g.origin[0] + ((i % g.cells_x as usize) as f32 + 0.5) * g.cell_size;
-                let y = g.origin[1] + ((i / g.cells_x as usize) as f32 + 0.5) * g.cell_size;
-                Point { x: -y, y: 0.4, z: x, pixel: 0 }
-            })
-            .collect();
+        let floor = bare_floor_at(&g, occupied.iter().copied());
         let mut second = vec![0u8; g.len()];
         let report = p.step(&header, &floor, &mut second);
         assert!(report.boxes.is_empty(), "bare floor has no obstacle");
@@ -374,10 +383,7 @@ fn an_evidence_map_remembers_only_surfaces_and_a_boxes_map_also_the_floor_in_old
                 }
                 remembered += 1;
                 assert!(!floor, "an evidence map remembered a floor-only cell");
-                let c = [
-                    g.origin[0] as f64 + ((i % g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
-                    g.origin[1] as f64 + ((i / g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
-                ];
+                let c = centre(&g, i);
                 let d = last.scene.obstacles.iter().map(|o| o.distance(c)).fold(f64::INFINITY, f64::min);
                 assert!(
                     d <= 0.75 * g.cell_size as f64 + 0.15,
@@ -404,17 +410,10 @@ fn floor_seen_bare_for_three_frames_clears_a_surface_seen_once_from_an_evidence_
     let surfaces: Vec<usize> =
         (0..g.len()).filter(|&i| first[i] > shared_types::heights::FLOOR_ONLY).collect();
     assert!(!surfaces.is_empty());
-    // Then bare floor at the centre of every marked cell (as in the surfaces test above).
+    // Then bare floor at the centre of every marked cell.
     let mut header = f.header;
     header.camera = shared_types::CameraPose { position: [0.0, 0.0, 0.4], yaw: 0.0 };
-    let floor: Vec<Point> = (0..g.len())
-        .filter(|&i| first[i] != 0)
-        .map(|i| {
-            let x = g.origin[0] + ((i % g.cells_x as usize) as f32 + 0.5) * g.cell_size;
-            let y = g.origin[1] + ((i / g.cells_x as usize) as f32 + 0.5) * g.cell_size;
-            Point { x: -y, y: 0.4, z: x, pixel: 0 }
-        })
-        .collect();
+    let floor = bare_floor_at(&g, (0..g.len()).filter(|&i| first[i] != 0));
     let mut left = Vec::new();
     for _ in 0..3 {
         header.trace.seq += 1;
@@ -438,10 +437,7 @@ fn each_cell_carries_the_height_of_the_furniture_it_shows() {
         cpu_perception(&config).step(&f.header, &f.points, &mut cells);
         for (i, &c) in cells.iter().enumerate().filter(|(_, c)| **c != 0) {
             let h = shared_types::heights::code_height(c).unwrap() as f64;
-            let p = [
-                g.origin[0] as f64 + ((i % g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
-                g.origin[1] as f64 + ((i / g.cells_x as usize) as f64 + 0.5) * g.cell_size as f64,
-            ];
+            let p = centre(&g, i);
             let o = f.scene.obstacles.iter().min_by(|a, b| a.distance(p).total_cmp(&b.distance(p))).unwrap();
             let top = o.boxes.iter().map(|b| b.center[2] + b.half[2]).fold(0.0, f64::max);
             assert!(h <= top + 0.05, "cell at {p:?} reads {h} m, its obstacle's top is {top} m");
