@@ -85,7 +85,7 @@ struct MapMemory {
 const NEVER: u64 = u64::MAX;
 
 /// Log-odds of a hit (p 0.7) and a miss (p 0.4), and their bounds: one hit is undone by three
-/// frames of bare floor, a face seen for a second by about ten (the bound keeps a long-seen
+/// frames of bare floor, a face seen four frames or more by nine (the bound keeps a long-seen
 /// surface forgettable).
 const HIT: f32 = 0.85;
 const MISS: f32 = -0.4;
