@@ -17,7 +17,8 @@ use crate::gpu::{Gpu, read_back};
 const WORKGROUP: u32 = 256;
 const MAX_GROUPS_X: u32 = 65_535;
 
-fn inv_cell(grid: &GridSpec) -> f32 {
+/// The reciprocal cell size `cell_of` takes (the kernel's arithmetic, so CPU and GPU agree).
+pub fn inv_cell(grid: &GridSpec) -> f32 {
     1.0 / grid.cell_size
 }
 

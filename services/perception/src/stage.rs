@@ -2,7 +2,7 @@
 //! `gmipc-perception` binary and the in-process trial runner both call [`Perception::step`].
 
 use gpu_kernels::Compute;
-use gpu_kernels::raster::{occupancy_from_counts, rasterize_cpu};
+use gpu_kernels::raster::{self, occupancy_from_counts, rasterize_cpu};
 use rand::SeedableRng;
 use shared_types::config::{Config, MapSource, PerceptionConfig};
 use shared_types::heights::{FLOOR_ONLY, height_code};
@@ -57,11 +57,7 @@ pub struct Perception {
     tallest: Vec<f32>,
     touched: Vec<usize>,
     counts: Vec<u32>,
-    /// Surfaces and evidence maps: the (x, y) of this frame's floor returns, then (evidence) of
-    /// its above-floor ones, their counts per cell, and the cells seen free.
-    xy: Vec<[f32; 2]>,
-    floor_counts: Vec<u32>,
-    above_counts: Vec<u32>,
+    /// Surfaces and evidence maps: the cells seen free this frame (`mark_bare`).
     seen_free: Vec<u8>,
     memory: MapMemory,
 }
@@ -206,9 +202,6 @@ impl Perception {
             tallest: vec![f32::NEG_INFINITY; grid.len()],
             touched: Vec::new(),
             counts: vec![0; grid.len()],
-            xy: Vec::new(),
-            floor_counts: Vec::new(),
-            above_counts: Vec::new(),
             seen_free: Vec::new(),
             memory: MapMemory::new(
                 config.perception.memory_frames,
@@ -360,22 +353,17 @@ impl Perception {
     /// `seen_free`: the cells with a floor return this frame and, when `alone`, no return above
     /// the floor (a box or not).
     fn mark_bare(&mut self, alone: bool) {
-        let n = self.grid.len();
-        self.xy.clear();
-        self.xy.extend(self.floor_pts.iter().map(|p| [p[0], p[1]]));
-        self.floor_counts.resize(n, 0);
-        self.seen_free.resize(n, 0);
-        rasterize_cpu(&self.grid, &self.xy, &mut self.floor_counts);
-        for (f, &k) in self.seen_free.iter_mut().zip(&self.floor_counts) {
-            *f = u8::from(k > 0);
+        let (grid, free) = (&self.grid, &mut self.seen_free);
+        free.clear();
+        free.resize(grid.len(), 0);
+        let inv = raster::inv_cell(grid);
+        let cell = |p: &[f32; 3]| raster::cell_of(grid, inv, [p[0], p[1]]);
+        for c in self.floor_pts.iter().filter_map(cell) {
+            free[c] = 1;
         }
         if alone {
-            self.xy.clear();
-            self.xy.extend(self.obstacle_pts.iter().map(|p| [p[0], p[1]]));
-            self.above_counts.resize(n, 0);
-            rasterize_cpu(&self.grid, &self.xy, &mut self.above_counts);
-            for (f, &k) in self.seen_free.iter_mut().zip(&self.above_counts) {
-                *f &= u8::from(k == 0);
+            for c in self.obstacle_pts.iter().filter_map(cell) {
+                free[c] = 0;
             }
         }
     }
