@@ -18,30 +18,10 @@ import sys
 
 import numpy as np
 
+from set_family import conformal, rows
+
 TAU = 5.991464547107979  # chi2_2(0.95)
 HALF, CELLS = 5.0, 128  # the arena and the default grid
-
-
-def conformal(scores, eps):
-    s = np.sort(scores)
-    return s[min(int(np.ceil((len(s) + 1) * (1 - eps))), len(s)) - 1]
-
-
-def read(path):
-    comps, pts, cells = (collections.defaultdict(list) for _ in range(3))
-    foot = {}
-    for line in open(path):
-        f = line.rstrip().split(",")
-        key = (int(f[1]), int(f[2]))
-        if f[0] == "C":
-            comps[key].append([float(x) for x in f[3:]])
-        elif f[0] == "P":
-            pts[key].append([float(f[3]), float(f[4]), int(f[5])])
-        elif f[0] == "M":
-            cells[key].append([float(f[3]), float(f[4])])
-        elif f[0] == "F":
-            foot[key] = float(f[3])
-    return comps, pts, cells, foot
 
 
 def mapped(cells, p):
@@ -57,8 +37,9 @@ def mapped(cells, p):
 
 
 def steps_of(path):
-    comps, pts, cells, foot = read(path)
-    rows = []
+    cells = collections.defaultdict(list)
+    comps, pts, foot = rows(path, cells, labelled=True)
+    out = []
     for key in foot:
         if key not in comps or key not in pts:
             continue
@@ -71,8 +52,8 @@ def steps_of(path):
         obstacles = p[:, 2].astype(int)
         largest = np.bincount(obstacles).argmax()
         held = mapped(cells[key], p[obstacles == largest, :2]).mean()
-        rows.append((key[0], key[1], np.quantile(d2, 0.95), area, len(np.unique(obstacles)), foot[key], held))
-    return np.array(rows)
+        out.append((key[0], key[1], np.quantile(d2, 0.95), area, len(np.unique(obstacles)), foot[key], held))
+    return np.array(out)
 
 
 def halves(need, area, even, scale_of):

@@ -14,10 +14,10 @@ import numpy as np
 TAU = 5.991464547107979  # chi2_2(0.95)
 
 
-def rows(path, cells=None):
+def rows(path, cells=None, labelled=False):
     """set_dump's rows per (trial, step): components (rx, ry, mx, my, xx, xy, yy), V_t samples
-    (x, y) and the footprint area; the map cells (x, y) into `cells` when given a dict of
-    lists."""
+    (x, y, and the obstacle's index when `labelled`) and the footprint area; the map cells (x, y)
+    into `cells` when given a dict of lists."""
     comps, pts, foot = collections.defaultdict(list), collections.defaultdict(list), {}
     for line in open(path):
         f = line.rstrip().split(",")
@@ -25,7 +25,7 @@ def rows(path, cells=None):
         if f[0] == "C":
             comps[key].append([float(x) for x in f[3:]])
         elif f[0] == "P":
-            pts[key].append([float(f[3]), float(f[4])])
+            pts[key].append([float(f[3]), float(f[4])] + ([int(f[5])] if labelled else []))
         elif f[0] == "M" and cells is not None:
             cells[key].append([float(f[3]), float(f[4])])
         elif f[0] == "F":
