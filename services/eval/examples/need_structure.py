@@ -18,9 +18,8 @@ import sys
 
 import numpy as np
 
-from set_family import conformal, rows
+from set_family import TAU, conformal, rows
 
-TAU = 5.991464547107979  # chi2_2(0.95)
 HALF, CELLS = 5.0, 128  # the arena and the default grid
 
 
