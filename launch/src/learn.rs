@@ -50,6 +50,11 @@ pub struct DatagenArgs {
     /// Exploration noise: standard deviation of each command component (m/s).
     #[arg(long, default_value_t = EXPLORATION_STD)]
     noise: f64,
+    /// Also record the floor the camera has seen free in the trial with every step (rays over
+    /// the maps from every pose), which `train --slot-seen` reads. On by itself when --driver
+    /// is a model that reads it.
+    #[arg(long)]
+    seen: bool,
 }
 
 #[derive(clap::Args)]
@@ -109,6 +114,12 @@ pub struct TrainArgs {
     /// model's architecture.
     #[arg(long)]
     slot_above_floor: bool,
+    /// Slot head: each slot also reads how much of the floor round it (past its far edge and
+    /// beside it, a 3 x 3 grid) the camera has seen free in this trial, by rays cast over the
+    /// maps from the robot's poses: where a hidden wing is not. Needs data recorded with the
+    /// seen floor (this version's gmipc datagen); saved in the model's architecture.
+    #[arg(long)]
+    slot_seen: bool,
     /// Slot head: hidden width of the MLP every slot goes through (saved in the model's
     /// architecture).
     #[arg(long, default_value_t = SLOT_HIDDEN, value_name = "N")]
@@ -200,7 +211,10 @@ pub fn datagen(args: DatagenArgs) -> Result<(), Failure> {
             eprintln!("--driver {note}");
         }
     }
-    let collector = Collector { driver, noise: args.noise };
+    let seen = args.seen
+        || matches!(&driver, gmipc_ipc::ProviderKind::Model(p)
+            if persist::load_info(p).is_ok_and(|i| i.architecture.slot_seen));
+    let collector = Collector { driver, noise: args.noise, seen };
     let held_out = (args.trials / 5).max(2);
     let splits = [
         ("train", args.seed, args.trials),
@@ -298,6 +312,7 @@ fn check_train_args(args: &TrainArgs) -> Result<Head, Failure> {
         (args.slot_shape, "--slot-shape"),
         (args.slot_heights, "--slot-heights"),
         (args.slot_above_floor, "--slot-above-floor"),
+        (args.slot_seen, "--slot-seen"),
         (args.slot_width != SLOT_HIDDEN, "--slot-width"),
     ] {
         if on && head != Head::Slots {
@@ -456,6 +471,16 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             )));
         }
     }
+    if args.slot_seen {
+        if let Some((name, _)) =
+            [("train", &train_split), ("val", &val_split)].into_iter().find(|(_, s)| !s.has_seen())
+        {
+            return Err(Failure::input(format!(
+                "--slot-seen: the {name} data has no seen floor (recorded before session 25, or one of the \
+                 --data directories lacks it); regenerate it with this version's gmipc datagen"
+            )));
+        }
+    }
     let opts = TrainOptions {
         components: args.components,
         epochs: args.epochs,
@@ -481,6 +506,7 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
         slot_shape: args.slot_shape,
         slot_heights: args.slot_heights,
         slot_above_floor: args.slot_above_floor,
+        slot_seen: args.slot_seen,
     };
     if let Some(init) = &args.init {
         persist::load_info_for(init, &arch).map_err(|e| Failure::input(format!("--init: {e}")))?;

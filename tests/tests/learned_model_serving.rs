@@ -30,6 +30,7 @@ fn model_file_with(tag: &str, edit: impl Fn(&mut Architecture)) -> (ScratchDir, 
         slot_shape: false,
         slot_heights: false,
         slot_above_floor: false,
+        slot_seen: false,
     };
     edit(&mut arch);
     let info = ModelInfo {

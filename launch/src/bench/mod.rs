@@ -488,6 +488,7 @@ fn train_bench(mut args: TrainBenchArgs) -> Result<(), Failure> {
         slot_shape: false,
         slot_heights: false,
         slot_above_floor: false,
+        slot_seen: false,
     };
     let split = synthetic_split(64, 128);
     let plain = gmipc_ipc::backend_device(&args.backend).map_err(Failure::input)?;

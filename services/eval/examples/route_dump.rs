@@ -124,7 +124,7 @@ fn main() {
         for (f, file) in files.iter().enumerate() {
             let tf = Transform::symmetry(file.symmetry);
             let m = if file.symmetry == 0 {
-                file.model.infer(s.cells, g, &state, &device)
+                file.model.infer(s.cells, &[], g, &state, &device)
             } else {
                 let mut cells = vec![0u8; g * g];
                 for (c, &v) in s.cells.iter().enumerate().filter(|(_, v)| **v != 0) {
@@ -136,7 +136,7 @@ fn main() {
                 let (p, v, goal) =
                     (tf.point([raw[0], raw[1]]), tf.vector([raw[2], raw[3]]), tf.point([raw[4], raw[5]]));
                 let st = state_features(&[p[0], p[1], v[0], v[1], goal[0], goal[1], tf.heading(raw[6])]);
-                file.model.infer(&cells, g, &st, &device)
+                file.model.infer(&cells, &[], g, &st, &device)
             };
             let v = |t: burn::prelude::Tensor<3>| t.into_data().try_into_vec_as::<f64>().unwrap_or_default();
             let (mut means, mut covs) = (v(m.means), v(m.covs));

@@ -31,11 +31,14 @@ pub const EXPLORATION_STD: f64 = 0.08;
 pub struct Collector {
     pub driver: ProviderKind,
     pub noise: f64,
+    /// Record the floor seen free with every step (gmipc_ipc::seen; `train --slot-seen` reads
+    /// it). Off, datagen casts no rays.
+    pub seen: bool,
 }
 
 impl Default for Collector {
     fn default() -> Self {
-        Self { driver: ProviderKind::Oracle, noise: EXPLORATION_STD }
+        Self { driver: ProviderKind::Oracle, noise: EXPLORATION_STD, seen: false }
     }
 }
 /// Every this many steps is recorded (neighbouring steps are nearly the same sample).
@@ -89,12 +92,18 @@ fn generate_serial(
 ) -> Result<Split, String> {
     let grid = config.grid.spec();
     let mut split = Split::new(grid.cells_y as usize, grid.cells_x as usize);
+    if collector.seen {
+        split.record_seen();
+    }
+    let view = gmipc_ipc::seen::FloorView::of(&config.camera);
     let mut driver = Provider::new(collector.driver.clone(), config)?;
     for seed in seeds {
         let before = split.steps();
         let scene = Scene::generate(scenario, seed);
         let mut rng = gmipc_sim::rng_for(seed, 7, 0);
         let mut trial_index = None;
+        // Every frame adds to the floor seen, also the frames not recorded.
+        let mut seen = collector.seen.then(|| gmipc_ipc::seen::SeenFree::new(grid.cells_x as usize, view));
         let compute =
             Compute::new(shared_types::config::ComputePolicy::Cpu).expect("the CPU reference always exists");
         run_trial_with(
@@ -106,6 +115,8 @@ fn generate_serial(
             |_, u| [u[0] + collector.noise * gauss(&mut rng), u[1] + collector.noise * gauss(&mut rng)],
             |sim, step| {
                 let t = *trial_index.get_or_insert_with(|| split.push_trial(seed, sim.truth().free_cells()));
+                let pose = gmipc_ipc::slots::Pose::of(&step.map.robot);
+                let seen_now = seen.as_mut().map(|s| s.observe(seed, step.seq, step.cells, &pose));
                 if step.seq % STRIDE != 0 || step.truth_points.is_empty() {
                     return;
                 }
@@ -126,9 +137,32 @@ fn generate_serial(
                         ([p.x, p.y], if known { labels[i] } else { gmipc_ipc::dataset::UNKNOWN_OBSTACLE })
                     }),
                 );
+                if let Some(seen_now) = seen_now {
+                    split.push_seen(seen_now);
+                }
             },
         );
         tick(split.steps() - before);
     }
     Ok(split)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_floor_seen_is_recorded_only_when_asked() {
+        let config = Config::default();
+        let plain = generate(Scenario::Chair, 0..1, &config, &Collector::default(), |_, _| {}).unwrap();
+        assert!(plain.steps() > 0 && !plain.has_seen());
+        let with = Collector { seen: true, ..Collector::default() };
+        let seen = generate(Scenario::Chair, 0..1, &config, &with, |_, _| {}).unwrap();
+        assert!(seen.has_seen());
+        // The same trial, the same steps; the camera has seen some floor by the last one.
+        assert_eq!(seen.steps(), plain.steps());
+        let mut cells = vec![0u8; seen.cells()];
+        seen.seen_of(seen.steps() - 1, &mut cells);
+        assert!(cells.iter().any(|&c| c != 0));
+    }
 }

@@ -15,6 +15,8 @@
 //!                                 tallest return in cm), step by step in cell order
 //!   height_offsets I64 [N + 1]    step n's are heights[height_offsets[n]..height_offsets[n+1]]
 //!                                 (files written before heights have neither and read as 1)
+//!   seen          U8  [N, H, W/8] the floor the camera had seen free in the step's trial up to it
+//!                                 (crate::seen), packed alike (files written before it have none)
 //!   free          U8  [T, H, W/8] Omega_neg of each trial's scene (1 = certainly free), packed alike
 //!   trial_seeds   I64 [T]         scene seed of each trial
 
@@ -42,6 +44,8 @@ pub struct Split {
     /// begin (`height_offsets` empty: a file without heights, every occupied cell reads 1).
     pub heights: Vec<u8>,
     pub height_offsets: Vec<i64>,
+    /// Bit-packed seen-free floor of each step (crate::seen), None for data recorded without.
+    pub seen: Option<Vec<u8>>,
     /// Bit-packed free cells, one map per trial.
     pub free: Vec<u8>,
     pub trial_seeds: Vec<i64>,
@@ -141,6 +145,33 @@ impl Split {
         &self.truth_obstacle[self.truth_offsets[n] as usize..self.truth_offsets[n + 1] as usize]
     }
 
+    /// Whether each step carries the floor seen free (data from session 25 on).
+    pub fn has_seen(&self) -> bool {
+        self.seen.is_some()
+    }
+
+    /// Records the seen floor with every step from now on (before the first step).
+    pub fn record_seen(&mut self) {
+        if self.steps() == 0 {
+            self.seen = Some(Vec::new());
+        }
+    }
+
+    /// The seen floor of the step pushed last (one byte per cell, 1 = seen free).
+    pub fn push_seen(&mut self, seen: &[u8]) {
+        if let Some(s) = &mut self.seen {
+            pack(seen, s);
+        }
+    }
+
+    /// The seen-free floor of step `n`, unpacked into `out`; all 0 for data without it.
+    pub fn seen_of(&self, n: usize, out: &mut [u8]) {
+        match &self.seen {
+            Some(s) => unpack(&s[n * self.packed()..(n + 1) * self.packed()], out),
+            None => out.fill(0),
+        }
+    }
+
     /// The free cells of step `n`'s trial, unpacked into `out`.
     pub fn free_of(&self, n: usize, out: &mut [u8]) {
         let t = self.step_trial[n] as usize;
@@ -199,6 +230,13 @@ impl Split {
             self.heights.clear();
             self.height_offsets.clear();
         }
+        self.seen = match (self.seen.take(), other.seen) {
+            (Some(mut a), Some(b)) => {
+                a.extend(b);
+                Some(a)
+            }
+            _ => None,
+        };
         self.maps.extend(other.maps);
         self.states.extend(other.states);
         self.step_trial.extend(other.step_trial.iter().map(|t| t + trials));
@@ -230,6 +268,9 @@ impl Split {
         if self.has_heights() {
             parts.push(("heights", "U8", vec![self.heights.len()], &self.heights));
             parts.push(("height_offsets", "I64", vec![n + 1], bytemuck::cast_slice(&self.height_offsets)));
+        }
+        if let Some(seen) = &self.seen {
+            parts.push(("seen", "U8", vec![n, h, w / 8], seen));
         }
         let mut header = serde_json::Map::new();
         let mut offset = 0usize;
@@ -322,6 +363,16 @@ impl Split {
             ),
             false => (Vec::new(), Vec::new()),
         };
+        let seen = match header.contains_key("seen") {
+            true => {
+                let (ss, seen) = get("seen", "U8", 3)?;
+                if ss != ms {
+                    return Err(format!("tensor seen has shape {ss:?}, the maps {ms:?}"));
+                }
+                Some(seen.to_vec())
+            }
+            false => None,
+        };
         let split = Split {
             height: ms[1],
             width: ms[2] * 8,
@@ -333,6 +384,7 @@ impl Split {
             truth_obstacle,
             heights,
             height_offsets,
+            seen,
             free: free.to_vec(),
             trial_seeds: bytemuck::pod_collect_to_vec(seeds),
         };
@@ -436,6 +488,36 @@ mod tests {
         assert_eq!(back.truth(3).len(), 2);
         assert!(back.truth(4).is_empty());
         assert_eq!(back.truth_obstacles(5), [0, 3]);
+    }
+
+    #[test]
+    fn the_seen_floor_round_trips_and_a_split_without_it_drops_it_from_the_whole() {
+        let mut s = Split::new(2, 8);
+        s.record_seen();
+        let t = s.push_trial(7, &FREE);
+        for k in 0..2u8 {
+            s.push_step(t, &[0; 16], [0.0; 7], [[0.5, 0.5]]);
+            s.push_seen(&FREE.map(|c| c ^ (k & 1)));
+        }
+        let back = Split::from_safetensors(&s.to_safetensors()).unwrap();
+        assert!(back.has_seen());
+        let mut out = [9u8; 16];
+        back.seen_of(1, &mut out);
+        assert_eq!(out, FREE.map(|c| c ^ 1));
+        assert!(!sample().has_seen());
+        sample().seen_of(0, &mut out);
+        assert_eq!(out, [0; 16]);
+        let mut both = back.clone();
+        both.append(back.clone());
+        both.seen_of(3, &mut out);
+        assert_eq!((both.has_seen(), out), (true, FREE.map(|c| c ^ 1)));
+        both.append(sample());
+        assert!(!both.has_seen());
+        // A seen tensor that is not one map per step is refused by name.
+        let mut bad = back;
+        bad.seen.as_mut().unwrap().push(0);
+        let err = Split::from_safetensors(&bad.to_safetensors()).unwrap_err();
+        assert!(err.contains("seen"), "{err}");
     }
 
     #[test]

@@ -11,6 +11,7 @@ pub mod model;
 pub mod nearby;
 pub mod persist;
 mod provider;
+pub mod seen;
 pub mod slot_net;
 pub mod slots;
 pub mod train;

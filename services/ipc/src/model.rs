@@ -76,6 +76,11 @@ pub struct Architecture {
     /// cluster every occupied cell.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub slot_above_floor: bool,
+    /// Slot head only: each slot also reads how much of the floor round it the camera has seen
+    /// free in this trial (crate::slots::Slot::seen_grid, from crate::seen), which a single
+    /// map cannot tell from floor never seen. Files without it were trained without.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub slot_seen: bool,
 }
 
 /// How a network places its components.
@@ -119,18 +124,25 @@ impl GmIpc {
         }
     }
 
-    /// The mixture of one map of `cells` (G x G, row-major; 0 free, else a height code) and
+    /// Whether the network reads the floor seen free beside the map (Architecture::slot_seen).
+    pub fn reads_seen(&self) -> bool {
+        matches!(self, GmIpc::Slots(n) if n.reads_seen())
+    }
+
+    /// The mixture of one map of `cells` (G x G, row-major; 0 free, else a height code), the
+    /// floor seen free (`seen`, the same layout; empty for a network that does not read it) and
     /// its state features. The slot head reads the cells directly; the attention head gets
     /// them as a 0/1 map tensor.
     pub fn infer(
         &self,
         cells: &[u8],
+        seen: &[u8],
         g: usize,
         state: &[f32; STATE_FEATURES],
         device: &Device,
     ) -> MixtureTensors {
         match self {
-            GmIpc::Slots(n) => n.infer(cells, g, state, device),
+            GmIpc::Slots(n) => n.infer(cells, seen, g, state, device),
             GmIpc::Attention(n) => {
                 let map: Vec<f32> = cells.iter().map(|&c| f32::from(u8::from(c != 0))).collect();
                 let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), device);

@@ -22,6 +22,8 @@ struct Learned {
     least: f64,
     /// The model reads the cells' height codes (slot_heights or slot_above_floor).
     reads_heights: bool,
+    /// The floor seen free in this trial, for a model that reads it (slot_seen).
+    seen: Option<crate::seen::SeenFree>,
 }
 
 /// Maps with at least this many occupied cells, all of them code 1, before a model that reads
@@ -46,22 +48,35 @@ impl Learned {
         let grid = info.architecture.grid;
         let a = &info.architecture;
         Ok(Self {
-            model,
             device,
             grid,
             cov_scale: info.cov_scale,
             least: info.serve_threshold(min_weight),
             reads_heights: a.slot_heights || a.slot_above_floor,
+            seen: model
+                .reads_seen()
+                .then(|| crate::seen::SeenFree::new(grid, crate::seen::FloorView::of(&config.camera))),
+            model,
         })
     }
 
-    fn infer(&self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
+    fn infer(&mut self, header: &OccupancyHeader, cells: &[u8]) -> Vec<Gaussian> {
+        if cells.len() != self.grid * self.grid {
+            return Vec::new();
+        }
+        // Every map adds to the floor seen, also one with nothing perceived.
+        let seen: &[u8] = match &mut self.seen {
+            Some(s) => {
+                s.observe(header.trace.trial, header.trace.seq, cells, &crate::slots::Pose::of(&header.robot))
+            }
+            None => &[],
+        };
         // Nothing perceived: no obstacle to bound (the network was trained on steps with one).
-        if cells.len() != self.grid * self.grid || !shared_types::heights::any_occupied(cells) {
+        if !shared_types::heights::any_occupied(cells) {
             return Vec::new();
         }
         let s = state_features(&crate::dataset::state_vector(&header.robot));
-        let m = self.model.infer(cells, self.grid, &s, &self.device);
+        let m = self.model.infer(cells, seen, self.grid, &s, &self.device);
         let values = |t: burn::prelude::Tensor<3>| t.into_data().try_into_vec_as::<f64>().ok();
         let (Some(means), Some(covs), Ok(weights)) =
             (values(m.means), values(m.covs), m.weights.into_data().try_into_vec_as::<f64>())
@@ -240,7 +255,7 @@ impl Provider {
             }
             (ProviderKind::Oracle, None) => (Vec::new(), |_| 1.0),
             (ProviderKind::Model(_), _) => {
-                let learned = self.learned.as_ref().expect("loaded in new");
+                let learned = self.learned.as_mut().expect("loaded in new");
                 if let Some(n) = self.flat_maps.as_mut().filter(|_| learned.reads_heights) {
                     // One pass; the first map with a height code disarms the check for good.
                     let (mut occupied, mut coded) = (0usize, false);
@@ -266,12 +281,7 @@ impl Provider {
                 let mut comps = learned.infer(header, cells);
                 comps.retain(|g| g.weight >= learned.least);
                 if let Some(guard) = &mut self.guard {
-                    let r = &header.robot;
-                    let pose = crate::slots::Pose {
-                        position: r.position.map(f64::from),
-                        velocity: r.velocity.map(f64::from),
-                        heading: r.heading as f64,
-                    };
+                    let pose = crate::slots::Pose::of(&header.robot);
                     guard.apply(&mut comps, cells, &pose, header.trace.trial, header.trace.seq);
                 }
                 (comps, |g| g.weight)

@@ -49,6 +49,8 @@ pub struct SlotNet {
     heights: bool,
     /// Whether floor-only cells are left out of the clusters (Architecture::slot_above_floor).
     above_floor: bool,
+    /// Whether each slot also reads the floor seen free round it (Architecture::slot_seen).
+    seen: bool,
 }
 
 /// The slots of one batch as constant tensors, and the clusters they came from.
@@ -75,7 +77,7 @@ pub fn pose_of(f: &[f32]) -> Pose {
 impl SlotNet {
     pub fn new(arch: &Architecture, device: &Device) -> Self {
         let h = arch.fusion;
-        let inputs = Self::slot_inputs(arch.slot_shape, arch.slot_heights) + STATE_FEATURES;
+        let inputs = Self::slot_inputs(arch.slot_shape, arch.slot_heights, arch.slot_seen) + STATE_FEATURES;
         Self {
             input: LinearConfig::new(inputs, h).init(device),
             hidden: LinearConfig::new(2 * h, h).init(device),
@@ -86,60 +88,75 @@ impl SlotNet {
             shape: arch.slot_shape,
             heights: arch.slot_heights,
             above_floor: arch.slot_above_floor,
+            seen: arch.slot_seen,
         }
     }
 
     /// Features each slot contributes before the robot state.
-    fn slot_inputs(shape: bool, heights: bool) -> usize {
-        SLOT_FEATURES + SHAPE_FEATURES * (usize::from(shape) + usize::from(heights))
+    fn slot_inputs(shape: bool, heights: bool, seen: bool) -> usize {
+        SLOT_FEATURES + SHAPE_FEATURES * (usize::from(shape) + usize::from(heights) + usize::from(seen))
+    }
+
+    /// Whether the network reads the floor seen free (crate::seen) beside the map.
+    pub fn reads_seen(&self) -> bool {
+        self.seen
     }
 
     pub fn components(&self) -> usize {
         self.slots * PER_SLOT
     }
 
-    /// The slots of every map of a batch (maps [B, 1, G, G], state features [B, 8]).
+    /// The slots of every map of a batch (maps [B, 1, G, G]: a cell's byte, or -1 where the
+    /// floor was seen free (crate::seen); state features [B, 8]).
     pub fn inputs(&self, maps: &Tensor<4>, states: &Tensor<2>) -> SlotInputs {
         let [b, _, g, _] = maps.dims();
         let cells: Vec<f32> =
             maps.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
         let st: Vec<f32> =
             states.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
-        let map_of = |n: usize, out: &mut [u8]| {
-            for (d, &v) in out.iter_mut().zip(cells.get(n * g * g..(n + 1) * g * g).unwrap_or(&[])) {
+        let map_of = |n: usize, out: &mut [u8], seen: &mut [u8]| {
+            let values = cells.get(n * g * g..(n + 1) * g * g).unwrap_or(&[]);
+            for ((d, f), &v) in out.iter_mut().zip(seen.iter_mut()).zip(values) {
                 *d = if v > 0.5 { v.round().min(255.0) as u8 } else { 0 };
+                *f = u8::from(v < -0.5);
             }
         };
         self.inputs_with(b, g, &maps.device(), map_of, &st)
     }
 
-    /// The mixture of one map given as 0/1 cells (G x G, row-major) and its state features,
-    /// without a map tensor: the provider's path, which never reads the map back from burn.
+    /// The mixture of one map given as its cells' bytes (G x G, row-major), the floor seen free
+    /// (the same layout, 1 = seen; empty when unknown) and its state features, without a map
+    /// tensor: the provider's path, which never reads the map back from burn.
     pub fn infer(
         &self,
         cells: &[u8],
+        seen: &[u8],
         g: usize,
         state: &[f32; STATE_FEATURES],
         device: &Device,
     ) -> MixtureTensors {
-        let copy = |_, out: &mut [u8]| out.iter_mut().zip(cells).for_each(|(d, &c)| *d = c);
+        let copy = |_, out: &mut [u8], free: &mut [u8]| {
+            out.iter_mut().zip(cells).for_each(|(d, &c)| *d = c);
+            free.iter_mut().zip(seen).for_each(|(d, &c)| *d = c);
+        };
         let inp = self.inputs_with(1, g, device, copy, state);
         self.forward_inputs(inp).0
     }
 
-    /// `inputs` with `map_of(n, out)` writing map n's 0/1 cells into `out` (G x G) and the
-    /// state features of all B maps in `st` ([B x 8], missing rows read as zeros).
+    /// `inputs` with `map_of(n, out, seen)` writing map n's cells into `out` and its seen-free
+    /// floor into `seen` (G x G each) and the state features of all B maps in `st` ([B x 8],
+    /// missing rows read as zeros).
     fn inputs_with(
         &self,
         b: usize,
         g: usize,
         device: &Device,
-        mut map_of: impl FnMut(usize, &mut [u8]),
+        mut map_of: impl FnMut(usize, &mut [u8], &mut [u8]),
         st: &[f32],
     ) -> SlotInputs {
         let device = device.clone();
         let (s, k) = (self.slots, self.components());
-        let own = Self::slot_inputs(self.shape, self.heights);
+        let own = Self::slot_inputs(self.shape, self.heights, self.seen);
         let width = own + STATE_FEATURES;
         let mut feats = vec![0f32; b * s * width];
         let mut mask = vec![0f32; b * s];
@@ -149,11 +166,13 @@ impl SlotNet {
         let mut cmask = vec![0f32; b * k];
         let mut all = Vec::with_capacity(b);
         let mut map = vec![0u8; g * g];
+        let mut seen = vec![0u8; g * g];
         for n in 0..b {
             let state =
                 st.get(n * STATE_FEATURES..(n + 1) * STATE_FEATURES).unwrap_or(&[0.0; STATE_FEATURES]);
             map.fill(0);
-            map_of(n, &mut map);
+            seen.fill(0);
+            map_of(n, &mut map, &mut seen);
             if self.above_floor {
                 map.iter_mut().filter(|c| **c <= FLOOR_ONLY).for_each(|c| *c = 0);
             }
@@ -166,7 +185,10 @@ impl SlotNet {
                 let f = &mut feats[(n * s + j) * width..][..width];
                 f[..SLOT_FEATURES].copy_from_slice(&slot.features(&pose, found.len()));
                 let mut at = SLOT_FEATURES;
-                for (on, grid) in [(self.shape, &slot.shape), (self.heights, &slot.heights)] {
+                let free = if self.seen { slot.seen_grid(&seen, g) } else { [0.0; SHAPE_FEATURES] };
+                for (on, grid) in
+                    [(self.shape, &slot.shape), (self.heights, &slot.heights), (self.seen, &free)]
+                {
                     if on {
                         for (d, &v) in f[at..at + SHAPE_FEATURES].iter_mut().zip(grid) {
                             *d = v as f32;
@@ -257,6 +279,7 @@ mod tests {
             slot_shape: false,
             slot_heights: false,
             slot_above_floor: false,
+            slot_seen: false,
         }
     }
 
@@ -324,16 +347,50 @@ mod tests {
             let states =
                 Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), &device);
             let batch = model.forward(maps, states);
-            let one = model.infer(&cells, g, &state, &device);
+            let one = model.infer(&cells, &[], g, &state, &device);
             assert_eq!(values(one.means), values(batch.means));
             assert_eq!(values(one.covs), values(batch.covs));
             assert_eq!(values(one.weights), values(batch.weights));
             // A model that does not read heights gives what it gave on the 0/1 map.
             let reads_heights = matches!(&model, GmIpc::Slots(n) if n.heights || n.above_floor);
-            let flat = model.infer(&plain, g, &state, &device);
-            let same = values(flat.means) == values(model.infer(&cells, g, &state, &device).means);
+            let flat = model.infer(&plain, &[], g, &state, &device);
+            let same = values(flat.means) == values(model.infer(&cells, &[], g, &state, &device).means);
             assert_eq!(same, !reads_heights, "heights read: {reads_heights}");
         }
+    }
+
+    #[test]
+    fn a_seen_model_reads_the_seen_floor_the_same_way_from_cells_and_from_a_batch() {
+        let device = Device::flex();
+        let g = 64;
+        let mut cells = vec![0u8; g * g];
+        for (i, j) in (20..30).flat_map(|i| (40..43).map(move |j| (i, j))) {
+            cells[j * g + i] = 40;
+        }
+        // Floor seen beside and behind the bar; none under it.
+        let seen: Vec<u8> = (0..g * g).map(|c| u8::from(c % g < 20 && c / g > 36)).collect();
+        let state = state_features(&[0.5, -3.0, 0.1, 0.2, 0.0, 4.0, 1.2]);
+        let plain = GmIpc::new(&arch(), &device);
+        let model = GmIpc::new(&Architecture { slot_seen: true, ..arch() }, &device);
+        assert!(model.reads_seen() && !plain.reads_seen());
+        // The batch path: seen floor as -1 in the map tensor.
+        let map: Vec<f32> = cells
+            .iter()
+            .zip(&seen)
+            .map(|(&c, &f)| if c != 0 { f32::from(c) } else { -f32::from(f) })
+            .collect();
+        let maps = Tensor::<4>::from_data(TensorData::new(map, [1, 1, g, g]), &device);
+        let states = Tensor::<2>::from_data(TensorData::new(state.to_vec(), [1, STATE_FEATURES]), &device);
+        let batch = model.forward(maps.clone(), states.clone());
+        let one = model.infer(&cells, &seen, g, &state, &device);
+        let means = values(one.means);
+        assert_eq!(means, values(batch.means));
+        assert_eq!(values(one.covs), values(batch.covs));
+        // Only the seen model reads it.
+        assert_ne!(values(model.infer(&cells, &[], g, &state, &device).means), means);
+        let a = values(plain.infer(&cells, &seen, g, &state, &device).means);
+        assert_eq!(a, values(plain.infer(&cells, &[], g, &state, &device).means));
+        assert_eq!(a, values(plain.forward(maps, states).means));
     }
 
     #[test]
@@ -353,12 +410,14 @@ mod tests {
         }
         let state = state_features(&[0.5, -3.0, 0.1, 0.2, 0.0, 4.0, 1.2]);
         let model = GmIpc::new(&Architecture { slot_above_floor: true, ..arch() }, &device);
-        let (a, b) = (model.infer(&cells, g, &state, &device), model.infer(&halo, g, &state, &device));
+        let (a, b) =
+            (model.infer(&cells, &[], g, &state, &device), model.infer(&halo, &[], g, &state, &device));
         assert_eq!(values(a.means), values(b.means));
         assert_eq!(values(a.weights), values(b.weights));
         // Without the flag the halo and the bare box are clusters like any other.
         let plain = GmIpc::new(&arch(), &device);
-        let (a, b) = (plain.infer(&cells, g, &state, &device), plain.infer(&halo, g, &state, &device));
+        let (a, b) =
+            (plain.infer(&cells, &[], g, &state, &device), plain.infer(&halo, &[], g, &state, &device));
         assert_ne!(values(a.means), values(b.means));
     }
 }

@@ -14,6 +14,9 @@ pub const SLOT_FEATURES: usize = 18;
 /// The shape features (`Slot::shape`): a SHAPE_SIDE x SHAPE_SIDE grid over the cluster's extent.
 pub const SHAPE_SIDE: usize = 3;
 pub const SHAPE_FEATURES: usize = SHAPE_SIDE * SHAPE_SIDE;
+/// How far past the cluster's far edge and beside its sides `Slot::seen_grid` looks (m).
+pub const SEEN_BEHIND: f64 = 2.0;
+pub const SEEN_SIDE: f64 = 1.25;
 /// Camera half field of view (rad) and range (m), for the in-view feature.
 const HALF_FOV: f64 = std::f64::consts::FRAC_PI_4;
 const RANGE: f64 = 6.0;
@@ -56,6 +59,16 @@ pub struct Pose {
     pub position: [f64; 2],
     pub velocity: [f64; 2],
     pub heading: f64,
+}
+
+impl Pose {
+    pub fn of(r: &shared_types::RobotState) -> Self {
+        Self {
+            position: r.position.map(f64::from),
+            velocity: r.velocity.map(f64::from),
+            heading: r.heading as f64,
+        }
+    }
 }
 
 /// Centre (m) of cell `c` of a `g` x `g` map over the arena (row-major, x fastest).
@@ -253,6 +266,49 @@ impl Slot {
         ]
     }
 
+    /// How much of the floor round the cluster the camera has seen free in this trial (0-1,
+    /// crate::seen; `seen` one byte per cell of the `g` x `g` map): a SHAPE_SIDE x SHAPE_SIDE
+    /// grid in the view frame over its extent widened by `SEEN_SIDE` each side and deepened by
+    /// `SEEN_BEHIND` (along the ray from near to far, then lateral from right to left), where
+    /// a hidden wing could run.
+    pub fn seen_grid(&self, seen: &[u8], g: usize) -> [f64; SHAPE_FEATURES] {
+        let mut out = [0.0; SHAPE_FEATURES];
+        if seen.len() != g * g {
+            return out;
+        }
+        let cs = 2.0 * ARENA_HALF / g as f64;
+        let e = self.extent;
+        let (a0, a1) = (e[0], e[1] + SEEN_BEHIND);
+        let (b0, b1) = (e[2] - SEEN_SIDE, e[3] + SEEN_SIDE);
+        let (wa, wb) = ((a1 - a0) / SHAPE_SIDE as f64, (b1 - b0) / SHAPE_SIDE as f64);
+        let [ux, uy] = self.axis;
+        let corner =
+            |a: f64, b: f64| [self.centroid[0] + a * ux - b * uy, self.centroid[1] + a * uy + b * ux];
+        let corners = [corner(a0, b0), corner(a0, b1), corner(a1, b0), corner(a1, b1)];
+        let index = |v: f64| ((v + ARENA_HALF) / cs).floor().clamp(0.0, (g - 1) as f64) as usize;
+        let span = |k: usize| {
+            let (lo, hi) = corners.iter().fold((f64::MAX, f64::MIN), |(l, h), p| (l.min(p[k]), h.max(p[k])));
+            index(lo)..=index(hi)
+        };
+        let (mut count, mut free) = ([0usize; SHAPE_FEATURES], [0usize; SHAPE_FEATURES]);
+        for j in span(1) {
+            for i in span(0) {
+                let [a, b] = in_frame(cell_centre(j * g + i, g), self.centroid, self.axis);
+                if a < a0 || a >= a1 || b < b0 || b >= b1 {
+                    continue;
+                }
+                let k = (((a - a0) / wa) as usize).min(SHAPE_SIDE - 1) * SHAPE_SIDE
+                    + (((b - b0) / wb) as usize).min(SHAPE_SIDE - 1);
+                count[k] += 1;
+                free[k] += usize::from(seen[j * g + i] != 0);
+            }
+        }
+        for k in 0..SHAPE_FEATURES {
+            out[k] = if count[k] > 0 { free[k] as f64 / count[k] as f64 } else { 0.0 };
+        }
+        out
+    }
+
     /// True when a world point lies within `margin` of a cell centre of the cluster (its
     /// bounding box first, which rejects most points at once).
     pub fn near(&self, p: [f64; 2], margin: f64) -> bool {
@@ -362,6 +418,31 @@ mod tests {
         let plain = extract(&map(g, &block), g, &look, 8);
         assert!(plain[0].heights.iter().all(|&h| h == 0.0), "{:?}", plain[0].heights);
         assert_eq!(extract(&m, g, &look, 8)[0].shape, plain[0].shape);
+    }
+
+    #[test]
+    fn the_seen_grid_shows_the_floor_seen_beside_and_behind_a_cluster() {
+        let g = 64;
+        // A bar across the view of a robot below it, looking along +y.
+        let bar: Vec<(usize, usize)> = (28..36).map(|i| (i, 40)).collect();
+        let look = pose(0.0, -4.0, std::f64::consts::FRAC_PI_2);
+        let s = &extract(&map(g, &bar), g, &look, 8)[0];
+        // Floor seen free only left of the bar and behind it (x < -1, y > 1).
+        let seen: Vec<u8> = (0..g * g)
+            .map(|c| {
+                let p = cell_centre(c, g);
+                u8::from(p[0] < -1.0 && p[1] > 1.0)
+            })
+            .collect();
+        let grid = s.seen_grid(&seen, g);
+        let at = |i: usize, j: usize| grid[i * SHAPE_SIDE + j];
+        // Along the ray from near to far, lateral from right (+x here) to left (-x).
+        assert!(at(2, 2) > 0.5, "{grid:?}");
+        for (i, j) in [(0, 0), (0, 1), (1, 0), (2, 0), (2, 1)] {
+            assert_eq!(at(i, j), 0.0, "({i}, {j}): {grid:?}");
+        }
+        assert_eq!(s.seen_grid(&[], g), [0.0; SHAPE_FEATURES]);
+        assert_eq!(s.seen_grid(&vec![1; g * g], g), [1.0; SHAPE_FEATURES]);
     }
 
     #[test]

@@ -217,6 +217,7 @@ pub fn batch_with(
     let mut drawn = Vec::with_capacity(b);
     let mut drawn_obstacle = Vec::with_capacity(b);
     let mut free_map = vec![0u8; cells];
+    let mut seen = vec![0u8; cells];
     let cs = 2.0 * HALF / g as f32;
     for (j, &n) in idx.iter().enumerate() {
         let tf = if augment && opts.augment_shift >= 0 {
@@ -233,6 +234,16 @@ pub fn batch_with(
             let centre = [-HALF + ((c % g) as f32 + 0.5) * cs, -HALF + ((c / g) as f32 + 0.5) * cs];
             if let Some(d) = cell_index(tf.point(centre), g) {
                 out[d] = f32::from(v);
+            }
+        }
+        // The floor seen free as -1 (slot_net reads it; the attention head reads only > 0.5).
+        if split.has_seen() {
+            split.seen_of(n, &mut seen);
+            for (c, _) in seen.iter().enumerate().filter(|(c, s)| **s != 0 && map[*c] == 0) {
+                let centre = [-HALF + ((c % g) as f32 + 0.5) * cs, -HALF + ((c / g) as f32 + 0.5) * cs];
+                if let Some(d) = cell_index(tf.point(centre), g) {
+                    out[d] = -1.0;
+                }
             }
         }
         let st = &split.states[n];

@@ -67,6 +67,7 @@ fn arch() -> Architecture {
         slot_shape: false,
         slot_heights: false,
         slot_above_floor: false,
+        slot_seen: false,
     }
 }
 

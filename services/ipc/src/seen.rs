@@ -1,0 +1,153 @@
+//! The floor the camera has seen in this trial: rays cast over the perceived map through the
+//! camera's field of view, from where the lower edge of the view meets the floor to its range,
+//! each stopping a cell short of the first occupied cell. A cell seen once stays seen for the
+//! trial; the map a model reads marks the seen cells that are not occupied now.
+//!
+//! Why: one frame shows an L's visible face and never which way its hidden wing turns, and 0
+//! in the map means both "seen empty" and "never seen". The floor seen from earlier poses
+//! (past a wing's end, through the gap between two sofas) is where the hidden part is not.
+//! Computed from the maps and poses alone, so the data recorder and the serving provider give
+//! the same cells (docs/RESULTS.md, session 25).
+
+use crate::slots::Pose;
+use shared_types::ARENA_HALF;
+use shared_types::config::CameraConfig;
+
+const NEVER: u64 = u64::MAX;
+
+/// The camera's floor wedge: half the horizontal field of view (rad), nearest and farthest
+/// floor seen (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorView {
+    pub half_fov: f64,
+    pub near: f64,
+    pub far: f64,
+}
+
+impl FloorView {
+    pub fn of(camera: &CameraConfig) -> Self {
+        let down = (camera.vfov_deg / 2.0).to_radians();
+        let near = (camera.mount_height / down.tan().max(1e-6)).max(camera.range_min);
+        Self { half_fov: camera.hfov_deg.to_radians() / 2.0, near, far: camera.range_max }
+    }
+}
+
+/// Per trial, which cells of a `g` x `g` map the camera has seen free.
+pub struct SeenFree {
+    g: usize,
+    view: FloorView,
+    trial: Option<u64>,
+    last_seq: u64,
+    /// The step each cell was last seen free at (NEVER: not in this trial).
+    seen_at: Vec<u64>,
+    /// 1 where seen in this trial and not occupied in the last map observed.
+    now: Vec<u8>,
+}
+
+impl SeenFree {
+    pub fn new(g: usize, view: FloorView) -> Self {
+        Self { g, view, trial: None, last_seq: 0, seen_at: vec![NEVER; g * g], now: vec![0; g * g] }
+    }
+
+    /// Adds what the camera at `pose` sees over `cells` (step `seq` of `trial`; another trial,
+    /// or a step that goes back, forgets the old one) and returns the seen-free cells.
+    pub fn observe(&mut self, trial: u64, seq: u64, cells: &[u8], pose: &Pose) -> &[u8] {
+        let g = self.g;
+        if cells.len() != g * g {
+            self.now.fill(0);
+            return &self.now;
+        }
+        if self.trial != Some(trial) || seq < self.last_seq {
+            self.seen_at.fill(NEVER);
+        }
+        (self.trial, self.last_seq) = (Some(trial), seq);
+        let seen_at = &mut self.seen_at;
+        cast(cells, g, pose, &self.view, |c| seen_at[c] = seq);
+        for ((n, &s), &c) in self.now.iter_mut().zip(&self.seen_at).zip(cells) {
+            *n = u8::from(s != NEVER && c == 0);
+        }
+        &self.now
+    }
+}
+
+/// Calls `mark` for every cell the camera at `pose` sees the floor of.
+pub fn cast(cells: &[u8], g: usize, pose: &Pose, view: &FloorView, mut mark: impl FnMut(usize)) {
+    let cs = 2.0 * ARENA_HALF / g as f64;
+    let cell_of = |x: f64, y: f64| -> Option<usize> {
+        let (i, j) = (((x + ARENA_HALF) / cs).floor(), ((y + ARENA_HALF) / cs).floor());
+        (i >= 0.0 && j >= 0.0 && (i as usize) < g && (j as usize) < g).then(|| j as usize * g + i as usize)
+    };
+    // Rays a third of a cell apart at the far end, steps half a cell long.
+    let rays = ((2.0 * view.half_fov * view.far / (cs / 3.0)).ceil() as usize).max(2);
+    let step = cs / 2.0;
+    let [px, py] = pose.position;
+    for r in 0..rays {
+        let a = pose.heading - view.half_fov + 2.0 * view.half_fov * r as f64 / (rays - 1) as f64;
+        let (dx, dy) = (a.cos(), a.sin());
+        let mut d = 0.0;
+        while d <= view.far {
+            let ahead = cell_of(px + dx * (d + cs), py + dy * (d + cs));
+            if ahead.is_some_and(|c| cells[c] != 0) {
+                break;
+            }
+            if d >= view.near {
+                match cell_of(px + dx * d, py + dy * d) {
+                    Some(c) if cells[c] == 0 => mark(c),
+                    Some(_) => break,
+                    None => break,
+                }
+            }
+            d += step;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const G: usize = 64;
+    const VIEW: FloorView = FloorView { half_fov: std::f64::consts::FRAC_PI_4, near: 0.5, far: 6.0 };
+
+    fn cell(x: f64, y: f64) -> usize {
+        let cs = 2.0 * ARENA_HALF / G as f64;
+        (((y + ARENA_HALF) / cs) as usize) * G + ((x + ARENA_HALF) / cs) as usize
+    }
+
+    fn looking_up(x: f64, y: f64) -> Pose {
+        Pose { position: [x, y], velocity: [0.0; 2], heading: std::f64::consts::FRAC_PI_2 }
+    }
+
+    #[test]
+    fn a_wall_hides_the_floor_behind_it_and_the_floor_seen_stays_for_the_trial() {
+        let mut map = vec![0u8; G * G];
+        // A wall 2 m ahead of a robot at (0, -3) looking along +y, 1.5 m wide.
+        for i in 0..10 {
+            map[cell(-0.7 + i as f64 * 0.156, -1.0)] = 40;
+        }
+        let mut s = SeenFree::new(G, VIEW);
+        let seen = s.observe(1, 0, &map, &looking_up(0.0, -3.0)).to_vec();
+        assert_eq!(seen[cell(0.0, -2.0)], 1, "in front of the wall");
+        assert_eq!(seen[cell(0.0, 0.0)], 0, "behind it");
+        assert_eq!(seen[cell(0.0, -1.0)], 0, "the wall itself");
+        assert_eq!(seen[cell(0.0, -2.8)], 0, "under the camera's lower edge");
+        assert_eq!(seen[cell(0.0, -3.5)], 0, "behind the camera");
+        assert_eq!(seen[cell(2.0, 0.0)], 1, "past the wall's end, in view");
+        // From the side, later in the trial, the floor behind the wall shows; the front stays.
+        let seen = s.observe(1, 5, &map, &Pose { heading: 0.0, ..looking_up(-3.0, 0.0) }).to_vec();
+        assert_eq!(seen[cell(0.0, 0.0)], 1);
+        assert_eq!(seen[cell(0.0, -2.0)], 1);
+        // A box put on seen floor is not free; another trial has seen nothing.
+        map[cell(0.0, -2.0)] = 30;
+        assert_eq!(s.observe(1, 6, &map, &looking_up(-3.0, 0.0))[cell(0.0, -2.0)], 0);
+        assert_eq!(s.observe(2, 0, &map, &looking_up(0.0, -3.0))[cell(0.0, 0.0)], 0);
+    }
+
+    #[test]
+    fn the_camera_config_gives_the_floor_wedge() {
+        let v = FloorView::of(&CameraConfig::default());
+        // 0.4 m up, 30 degrees down: the floor shows from 0.69 m.
+        assert!((v.near - 0.4 / 30f64.to_radians().tan()).abs() < 1e-9, "{v:?}");
+        assert_eq!((v.half_fov, v.far), (std::f64::consts::FRAC_PI_4, 6.0));
+    }
+}
