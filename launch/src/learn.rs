@@ -476,8 +476,8 @@ pub fn train_cmd(args: TrainArgs) -> Result<(), Failure> {
             [("train", &train_split), ("val", &val_split)].into_iter().find(|(_, s)| !s.has_seen())
         {
             return Err(Failure::input(format!(
-                "--slot-seen: the {name} data has no seen floor (recorded before session 25, or one of the \
-                 --data directories lacks it); regenerate it with this version's gmipc datagen"
+                "--slot-seen: the {name} data has no seen floor (recorded without `gmipc datagen --seen`, \
+                 or one of the --data directories lacks it); regenerate it with --seen"
             )));
         }
     }
