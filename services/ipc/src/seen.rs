@@ -13,8 +13,6 @@ use crate::slots::Pose;
 use shared_types::ARENA_HALF;
 use shared_types::config::CameraConfig;
 
-const NEVER: u64 = u64::MAX;
-
 /// The camera's floor wedge: half the horizontal field of view (rad), nearest and farthest
 /// floor seen (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,15 +36,15 @@ pub struct SeenFree {
     view: FloorView,
     trial: Option<u64>,
     last_seq: u64,
-    /// The step each cell was last seen free at (NEVER: not in this trial).
-    seen_at: Vec<u64>,
+    /// Whether each cell has been seen free in this trial.
+    seen: Vec<bool>,
     /// 1 where seen in this trial and not occupied in the last map observed.
     now: Vec<u8>,
 }
 
 impl SeenFree {
     pub fn new(g: usize, view: FloorView) -> Self {
-        Self { g, view, trial: None, last_seq: 0, seen_at: vec![NEVER; g * g], now: vec![0; g * g] }
+        Self { g, view, trial: None, last_seq: 0, seen: vec![false; g * g], now: vec![0; g * g] }
     }
 
     /// Adds what the camera at `pose` sees over `cells` (step `seq` of `trial`; another trial,
@@ -58,13 +56,13 @@ impl SeenFree {
             return &self.now;
         }
         if self.trial != Some(trial) || seq < self.last_seq {
-            self.seen_at.fill(NEVER);
+            self.seen.fill(false);
         }
         (self.trial, self.last_seq) = (Some(trial), seq);
-        let seen_at = &mut self.seen_at;
-        cast(cells, g, pose, &self.view, |c| seen_at[c] = seq);
-        for ((n, &s), &c) in self.now.iter_mut().zip(&self.seen_at).zip(cells) {
-            *n = u8::from(s != NEVER && c == 0);
+        let seen = &mut self.seen;
+        cast(cells, g, pose, &self.view, |c| seen[c] = true);
+        for ((n, &s), &c) in self.now.iter_mut().zip(&self.seen).zip(cells) {
+            *n = u8::from(s && c == 0);
         }
         &self.now
     }
