@@ -75,27 +75,30 @@ pub fn cast(cells: &[u8], g: usize, pose: &Pose, view: &FloorView, mut mark: imp
         let (i, j) = (((x + ARENA_HALF) / cs).floor(), ((y + ARENA_HALF) / cs).floor());
         (i >= 0.0 && j >= 0.0 && (i as usize) < g && (j as usize) < g).then(|| j as usize * g + i as usize)
     };
-    // Rays a third of a cell apart at the far end, steps half a cell long.
+    // Rays a third of a cell apart at the far end, steps half a cell long. The cell a whole
+    // cell ahead of step k is step k + 2's own, so each step looks up one new cell.
     let rays = ((2.0 * view.half_fov * view.far / (cs / 3.0)).ceil() as usize).max(2);
     let step = cs / 2.0;
     let [px, py] = pose.position;
     for r in 0..rays {
         let a = pose.heading - view.half_fov + 2.0 * view.half_fov * r as f64 / (rays - 1) as f64;
-        let (dx, dy) = (a.cos(), a.sin());
-        let mut d = 0.0;
-        while d <= view.far {
-            let ahead = cell_of(px + dx * (d + cs), py + dy * (d + cs));
+        let (dx, dy) = (a.cos() * step, a.sin() * step);
+        let at = |k: usize| cell_of(px + dx * k as f64, py + dy * k as f64);
+        let (mut here, mut next) = (at(0), at(1));
+        let mut k = 0;
+        while k as f64 * step <= view.far {
+            let ahead = at(k + 2);
             if ahead.is_some_and(|c| cells[c] != 0) {
                 break;
             }
-            if d >= view.near {
-                match cell_of(px + dx * d, py + dy * d) {
+            if k as f64 * step >= view.near {
+                match here {
                     Some(c) if cells[c] == 0 => mark(c),
-                    Some(_) => break,
-                    None => break,
+                    _ => break,
                 }
             }
-            d += step;
+            (here, next) = (next, ahead);
+            k += 1;
         }
     }
 }
@@ -139,6 +142,50 @@ mod tests {
         map[cell(0.0, -2.0)] = 30;
         assert_eq!(s.observe(1, 6, &map, &looking_up(-3.0, 0.0))[cell(0.0, -2.0)], 0);
         assert_eq!(s.observe(2, 0, &map, &looking_up(0.0, -3.0))[cell(0.0, 0.0)], 0);
+    }
+
+    #[test]
+    fn one_lookup_a_step_marks_the_cells_two_lookups_a_step_mark() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let cs = 2.0 * ARENA_HALF / G as f64;
+        let cell_of = |x: f64, y: f64| -> Option<usize> {
+            let (i, j) = (((x + ARENA_HALF) / cs).floor(), ((y + ARENA_HALF) / cs).floor());
+            (i >= 0.0 && j >= 0.0 && (i as usize) < G && (j as usize) < G)
+                .then(|| j as usize * G + i as usize)
+        };
+        for _ in 0..20 {
+            let map: Vec<u8> = (0..G * G).map(|_| if rng.random::<f64>() < 0.03 { 40 } else { 0 }).collect();
+            let pose = Pose {
+                position: [rng.random_range(-4.0..4.0), rng.random_range(-4.0..4.0)],
+                velocity: [0.0; 2],
+                heading: rng.random_range(-3.2..3.2),
+            };
+            let mut fast = vec![0u32; G * G];
+            cast(&map, G, &pose, &VIEW, |c| fast[c] += 1);
+            // Each half-cell step looks up the cell a whole cell ahead and its own.
+            let mut slow = vec![0u32; G * G];
+            let rays = ((2.0 * VIEW.half_fov * VIEW.far / (cs / 3.0)).ceil() as usize).max(2);
+            for r in 0..rays {
+                let a = pose.heading - VIEW.half_fov + 2.0 * VIEW.half_fov * r as f64 / (rays - 1) as f64;
+                let (mut k, [px, py]) = (0, pose.position);
+                while k as f64 * cs / 2.0 <= VIEW.far {
+                    let (d, p) = (k as f64 * cs / 2.0, |d: f64| cell_of(px + a.cos() * d, py + a.sin() * d));
+                    if p(d + cs).is_some_and(|c| map[c] != 0) {
+                        break;
+                    }
+                    if d >= VIEW.near {
+                        match p(d) {
+                            Some(c) if map[c] == 0 => slow[c] += 1,
+                            _ => break,
+                        }
+                    }
+                    k += 1;
+                }
+            }
+            let differ = fast.iter().zip(&slow).filter(|(f, s)| (**f > 0) != (**s > 0)).count();
+            assert!(differ == 0 && fast.iter().any(|&f| f > 0), "{differ} cells differ at {pose:?}");
+        }
     }
 
     #[test]
