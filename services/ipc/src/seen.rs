@@ -71,19 +71,21 @@ impl SeenFree {
 /// Calls `mark` for every cell the camera at `pose` sees the floor of.
 pub fn cast(cells: &[u8], g: usize, pose: &Pose, view: &FloorView, mut mark: impl FnMut(usize)) {
     let cs = 2.0 * ARENA_HALF / g as f64;
-    let cell_of = |x: f64, y: f64| -> Option<usize> {
-        let (i, j) = (((x + ARENA_HALF) / cs).floor(), ((y + ARENA_HALF) / cs).floor());
-        (i >= 0.0 && j >= 0.0 && (i as usize) < g && (j as usize) < g).then(|| j as usize * g + i as usize)
+    // Positions in cell units from the arena's corner: a step is one multiply-add per axis,
+    // and truncation is the floor of what is not negative (f64::floor is a libm call here).
+    let cell_of = |u: f64, v: f64| -> Option<usize> {
+        let (i, j) = (u as usize, v as usize);
+        (u >= 0.0 && v >= 0.0 && i < g && j < g).then_some(j * g + i)
     };
     // Rays a third of a cell apart at the far end, steps half a cell long. The cell a whole
     // cell ahead of step k is step k + 2's own, so each step looks up one new cell.
     let rays = ((2.0 * view.half_fov * view.far / (cs / 3.0)).ceil() as usize).max(2);
     let step = cs / 2.0;
-    let [px, py] = pose.position;
+    let (u0, v0) = ((pose.position[0] + ARENA_HALF) / cs, (pose.position[1] + ARENA_HALF) / cs);
     for r in 0..rays {
         let a = pose.heading - view.half_fov + 2.0 * view.half_fov * r as f64 / (rays - 1) as f64;
-        let (dx, dy) = (a.cos() * step, a.sin() * step);
-        let at = |k: usize| cell_of(px + dx * k as f64, py + dy * k as f64);
+        let (du, dv) = (a.cos() * 0.5, a.sin() * 0.5);
+        let at = |k: usize| cell_of(u0 + du * k as f64, v0 + dv * k as f64);
         let (mut here, mut next) = (at(0), at(1));
         let mut k = 0;
         while k as f64 * step <= view.far {
