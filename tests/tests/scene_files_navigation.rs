@@ -3,7 +3,8 @@
 //! cannot see, three obstacles where scenarios have two, a bench on legs between two ottomans,
 //! a tall bookshelf beside an armchair, a T-shaped table with two stools, a zig-zag modular
 //! sofa, a 5 m bookshelf along the way, two such shelves 2 m apart and 1.3 m apart, which it
-//! goes round): it reaches the goal without touching any footprint, and its run writes the step
+//! goes round, a kitchen island with three stools, a grand piano turned 35 degrees with its
+//! bench, a dining table with three chairs beside a sideboard): it reaches the goal without touching any footprint, and its run writes the step
 //! pictures. Lockstep runs are deterministic.
 
 use std::path::Path;
@@ -27,6 +28,9 @@ fn the_shipped_mixed_model_reaches_the_goal_in_unseen_furniture() {
         "shelf-along",
         "shelf-corridor-wide",
         "shelf-corridor",
+        "kitchen-island",
+        "grand-piano",
+        "dining-set",
     ];
     for scene in scenes {
         // Removed when it goes out of scope, pass or fail.
