@@ -71,39 +71,54 @@ impl SeenFree {
 /// Calls `mark` for every cell the camera at `pose` sees the floor of.
 pub fn cast(cells: &[u8], g: usize, pose: &Pose, view: &FloorView, mut mark: impl FnMut(usize)) {
     let cs = 2.0 * ARENA_HALF / g as f64;
-    // Positions in cell units from the arena's corner: a step is one multiply-add per axis,
-    // and truncation is the floor of what is not negative (f64::floor is a libm call here).
-    let cell_of = |u: f64, v: f64| -> Option<usize> {
-        let (i, j) = (u as usize, v as usize);
-        (u >= 0.0 && v >= 0.0 && i < g && j < g).then_some(j * g + i)
-    };
-    // Rays a third of a cell apart at the far end, steps half a cell long. The cell a whole
-    // cell ahead of step k is step k + 2's own, so each step looks up one new cell.
+    // Rays a third of a cell apart at the far end, steps half a cell long.
     let rays = ((2.0 * view.half_fov * view.far / (cs / 3.0)).ceil() as usize).max(2);
     let step = cs / 2.0;
+    // Steps 0..=last lie within range, and from `first` on beyond the lower edge of the view.
+    let (mut first, mut last) = (0usize, 0usize);
+    while (last + 1) as f64 * step <= view.far {
+        last += 1;
+    }
+    while (first as f64 * step) < view.near {
+        first += 1;
+    }
+    // Positions in fixed point (cells, 40 fractional bits) from the arena's corner: a step is
+    // one integer add per axis and a cell one shift, where floats needed a libm floor. Fixed
+    // point rounds differently only within 1e-10 cells of a cell edge.
+    const ONE: f64 = (1u64 << FRACTION) as f64;
+    let fixed = |x: f64| (x * ONE).round() as i64;
+    let cell = |u: i64, v: i64| -> usize {
+        let (i, j) = ((u >> FRACTION) as u64, (v >> FRACTION) as u64);
+        if i < g as u64 && j < g as u64 { j as usize * g + i as usize } else { OUTSIDE }
+    };
     let (u0, v0) = ((pose.position[0] + ARENA_HALF) / cs, (pose.position[1] + ARENA_HALF) / cs);
+    let (u0, v0) = (fixed(u0), fixed(v0));
     for r in 0..rays {
         let a = pose.heading - view.half_fov + 2.0 * view.half_fov * r as f64 / (rays - 1) as f64;
-        let (du, dv) = (a.cos() * 0.5, a.sin() * 0.5);
-        let at = |k: usize| cell_of(u0 + du * k as f64, v0 + dv * k as f64);
-        let (mut here, mut next) = (at(0), at(1));
-        let mut k = 0;
-        while k as f64 * step <= view.far {
-            let ahead = at(k + 2);
-            if ahead.is_some_and(|c| cells[c] != 0) {
+        let (du, dv) = (fixed(a.cos() * 0.5), fixed(a.sin() * 0.5));
+        // The cell a whole cell ahead of step k is step k + 2's own: one new lookup a step.
+        let (mut here, mut next) = (cell(u0, v0), cell(u0 + du, v0 + dv));
+        let (mut ua, mut va) = (u0 + 2 * du, v0 + 2 * dv);
+        for k in 0..=last {
+            let ahead = cell(ua, va);
+            if ahead != OUTSIDE && cells[ahead] != 0 {
                 break;
             }
-            if k as f64 * step >= view.near {
-                match here {
-                    Some(c) if cells[c] == 0 => mark(c),
-                    _ => break,
+            if k >= first {
+                if here == OUTSIDE || cells[here] != 0 {
+                    break;
                 }
+                mark(here);
             }
             (here, next) = (next, ahead);
-            k += 1;
+            (ua, va) = (ua + du, va + dv);
         }
     }
 }
+
+/// Fractional bits of `cast`'s fixed-point positions, and its index for a cell off the map.
+const FRACTION: u32 = 40;
+const OUTSIDE: usize = usize::MAX;
 
 #[cfg(test)]
 mod tests {
