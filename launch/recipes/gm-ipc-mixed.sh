@@ -16,12 +16,14 @@ elif [[ $# -ne 1 ]]; then
     exit 2
 fi
 here=$(cd "$(dirname "$0")" && pwd)
-root=$(cd "$here/../.." && pwd)
 out=$(mkdir -p "$1" && cd "$1" && pwd)
-gmipc="$root/target/release/gmipc"
-if [[ ! -x $gmipc ]]; then
-    (cd "$root" && cargo build --release --locked --bins)
-fi
+source "$here/../setup.sh"
+cd "$gmipc_root"
+ensure_cargo
+ensure_runtime_dir
+# Always built from this checkout (a no-op when up to date): the file depends on the binary.
+cargo build --release --locked --workspace --bins
+gmipc="$gmipc_root/target/release/gmipc"
 maps="$here/whole-trial-evidence.toml"
 train_flags=(--own-obstacles --calibrated-area 1.0 --slot-seen --components 8 --epochs 30 --patience 8)
 calibrate_flags=(--scenario mixed --trials 160 --rounds 3 --epsilon 0.02 --miss 0.008 --serve-weight 0.05)
