@@ -2,12 +2,13 @@
 # The recipe of the shipped models/gm-ipc-mixed file (docs/RESULTS.md, session 30), longer than
 # `gmipc reproduce`'s: mixed and furnished data on whole-trial evidence maps with the floor seen
 # free, two DAgger rounds, a slot network 192 wide. About 45 min on the 2-core development
-# machine. Deterministic: the same binary gives the same file (session 29's chain, run again in
-# session 30, gave the same scale and figures to the last digit).
+# machine. The same commands, run by hand in session 30, made the shipped file; this script has
+# not yet been run end to end (the chain is deterministic: session 29's, run again, gave the
+# same scale and figures to the last digit).
 #
 #   launch/recipes/gm-ipc-mixed.sh OUT_DIR        # writes OUT_DIR/gm-ipc-mixed.{safetensors,json,train.csv}
 set -euo pipefail
-usage() { sed -n 2,8p "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n 2,9p "$0" | sed 's/^# \{0,1\}//'; }
 if [[ $# -eq 1 && ($1 == -h || $1 == --help) ]]; then
     usage
     exit 0
